@@ -1,0 +1,37 @@
+# nemablend: `make demo` and `make test` do their own set-up (scripts/setup) on Debian 12 or 13.
+PY      := .venv/bin/python
+NP      ?= 2
+# Open MPI refuses to run as root unless told; 2 cores here, so oversubscribe beyond them.
+MPIRUN  := mpirun -n $(NP) $(if $(filter 0,$(shell id -u)),--allow-run-as-root) --oversubscribe
+PYTEST  := $(PY) -m pytest
+DEMO_OUT ?= results/demo
+
+.PHONY: setup test test-serial test-mpi test-slow demo doctor clean
+
+setup:
+	@bash scripts/setup
+
+## test: serial suite, then the `mpi`-marked subset under mpirun -n 2 (slow tests excluded)
+test: setup
+	$(PYTEST) -m "not slow" tests
+	$(MPIRUN) $(PYTEST) --color=no -m "mpi and not slow" tests
+
+test-serial: setup
+	$(PYTEST) -m "not slow" tests
+
+test-mpi: setup
+	$(MPIRUN) $(PYTEST) --color=no -m "mpi and not slow" tests
+
+test-slow: setup
+	$(PYTEST) -m "slow" tests
+
+## demo: the main demo under mpirun -n 2; prints where its results are
+demo: setup
+	$(MPIRUN) $(PY) demos/main_demo.py --out $(DEMO_OUT)
+	@echo "demo: results in $(DEMO_OUT)/ (summary.json, PNG figures, ParaView files)"
+
+doctor: setup
+	.venv/bin/nemablend doctor
+
+clean:
+	rm -rf .venv results .cache

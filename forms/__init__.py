@@ -1,0 +1,1 @@
+"""nemablend.forms: the model in pure UFL/numpy (kinematics, directors, energies, analytic references)."""

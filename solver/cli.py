@@ -1,0 +1,87 @@
+"""The ``nemablend`` command line.
+
+    nemablend doctor            versions of the stack, MUMPS, MPI ranks; non-zero exit if broken
+    nemablend solve SCENE ...   (see ``nemablend solve --help``) one solve, written per the run-outputs spec
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import platform
+import sys
+
+#: (import name, what it is for); all are required
+REQUIRED = [
+    ("numpy", "arrays"),
+    ("mpi4py", "MPI"),
+    ("petsc4py", "PETSc linear algebra"),
+    ("ufl", "variational forms"),
+    ("basix", "finite elements"),
+    ("ffcx", "form compiler"),
+    ("dolfinx", "finite-element library"),
+    ("gmsh", "mesh generation"),
+    ("meshio", "mesh I/O"),
+]
+
+
+def doctor(argv: list[str] | None = None) -> int:
+    """Print the versions of the numerical stack and check MUMPS; return 0 if all is usable."""
+    problems: list[str] = []
+    lines = [f"python      {platform.python_version()} ({sys.executable})"]
+    mods = {}
+    for name, what in REQUIRED:
+        try:
+            mods[name] = importlib.import_module(name)
+            ver = getattr(mods[name], "__version__", "?")
+            lines.append(f"{name:<11} {ver}")
+        except Exception as exc:  # noqa: BLE001 - report any import failure
+            lines.append(f"{name:<11} MISSING ({what}): {exc}")
+            problems.append(f"cannot import {name} ({what}): {exc}")
+    nranks = 1
+    if "petsc4py" in mods:
+        from petsc4py import PETSc
+
+        lines.append("PETSc       " + ".".join(str(v) for v in PETSc.Sys.getVersion()))
+        has_mumps = PETSc.Sys.hasExternalPackage("mumps")
+        lines.append(f"MUMPS       {'yes' if has_mumps else 'NO'}")
+        if not has_mumps:
+            problems.append("PETSc was built without MUMPS (needed for the inertia-controlled Newton)")
+    if "mpi4py" in mods:
+        from mpi4py import MPI
+
+        nranks = MPI.COMM_WORLD.size
+        lines.append(f"MPI         {MPI.Get_library_version().splitlines()[0].strip()}")
+        lines.append(f"ranks       {nranks}")
+        rank = MPI.COMM_WORLD.rank
+    else:
+        rank = 0
+    if "dolfinx" in mods and not problems:
+        try:
+            from solver import compat
+
+            lines.append(f"jit cache   {compat.jit_cache_dir()}")
+        except Exception as exc:  # noqa: BLE001
+            problems.append(f"solver.compat failed: {exc}")
+    if rank == 0:
+        print("\n".join(lines))
+        for p in problems:
+            print(f"doctor: PROBLEM: {p}", file=sys.stderr)
+        print("doctor: OK" if not problems else "doctor: the stack is incomplete (see above); run `make setup`")
+    return 0 if not problems else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``nemablend`` console script."""
+    parser = argparse.ArgumentParser(prog="nemablend", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("doctor", help="check the numerical stack")
+    args, rest = parser.parse_known_args(argv)
+    if args.command == "doctor":
+        return doctor(rest)
+    parser.error(f"unknown command {args.command}")  # pragma: no cover
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

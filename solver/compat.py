@@ -1,0 +1,195 @@
+"""The one place where dolfinx 0.5.2 (Debian 12) and 0.9.0 (Debian 13) differ.
+
+Everything is chosen by *feature detection* (does the attribute / keyword exist?), not by
+comparing version strings, so intermediate releases work too. The rest of nemablend never
+imports a version-specific name: it calls the functions below.
+
+Covered: function spaces (scalar, vector, mixed), elements, PETSc vector access of a
+Function, form compilation keywords, interpolation points / Expressions, gmsh import,
+``apply_lifting``'s scale keyword, the JIT cache location and mesh cell names.
+"""
+from __future__ import annotations
+
+import inspect
+import logging
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc
+import ufl
+
+DOLFINX_VERSION: str = dolfinx.__version__
+
+# The JIT's build step logs every compiler call at INFO on the root logger: keep runs readable.
+if logging.getLogger().level < logging.WARNING:
+    logging.getLogger().setLevel(logging.WARNING)
+
+try:  # dolfinx >= 0.7: elements come from basix.ufl
+    import basix.ufl as _basix_ufl
+
+    _HAS_BASIX_UFL = hasattr(_basix_ufl, "element")
+except ImportError:  # pragma: no cover - depends on the installed stack
+    _basix_ufl = None
+    _HAS_BASIX_UFL = False
+
+_HAS_LOWER_FUNCTIONSPACE = hasattr(dolfinx.fem, "functionspace")
+_FORM_PARAMS = inspect.signature(dolfinx.fem.form).parameters
+_FC_KEY = "form_compiler_options" if "form_compiler_options" in _FORM_PARAMS else "form_compiler_params"
+_JIT_KEY = "jit_options" if "jit_options" in _FORM_PARAMS else "jit_params"
+_EXPR_JIT_KEY = "jit_options" if "jit_options" in inspect.signature(dolfinx.fem.Expression).parameters else "jit_params"
+_SETBC_KEY = "alpha" if "alpha" in inspect.signature(dolfinx.fem.petsc.set_bc).parameters else "scale"
+_LIFT_KEY = "alpha" if "alpha" in inspect.signature(dolfinx.fem.petsc.apply_lifting).parameters else "scale"
+
+
+# --------------------------------------------------------------------------- JIT cache
+def jit_cache_dir() -> Path:
+    """Directory of the FFCx/dolfinx JIT cache (persistent, per dolfinx version).
+
+    ``NEMABLEND_CACHE`` overrides the root (default ``~/.cache/nemablend``). dolfinx compiles
+    on rank 0 and the other ranks wait for it, so two ranks never write the same module; the
+    version in the path keeps 0.5 and 0.9 modules apart.
+    """
+    root = Path(os.environ.get("NEMABLEND_CACHE", Path.home() / ".cache" / "nemablend"))
+    path = root / f"jit-dolfinx-{DOLFINX_VERSION}"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def jit_options(extra: dict | None = None) -> dict:
+    """JIT options with the project's cache directory and optimising C flags."""
+    opts: dict[str, Any] = {"cache_dir": str(jit_cache_dir()), "cffi_extra_compile_args": ["-O2"]}
+    if extra:
+        opts.update(extra)
+    return opts
+
+
+# --------------------------------------------------------------------------- elements and spaces
+def _cell_name(msh) -> str:
+    return msh.topology.cell_name() if hasattr(msh.topology, "cell_name") else msh.ufl_cell().cellname()
+
+
+def element(msh, family: str, degree: int, shape: tuple[int, ...] = ()) -> Any:
+    """A (scalar, vector or tensor) Lagrange-type element on the mesh's cell.
+
+    Args:
+        msh: the mesh.
+        family: "Lagrange", "DG", "HHJ", ...
+        degree: polynomial degree.
+        shape: () for scalar, (n,) for an n-vector, (n, n) for a tensor.
+    """
+    if _HAS_BASIX_UFL:
+        return _basix_ufl.element(family, _cell_name(msh), degree, shape=shape if shape else None)
+    cell = msh.ufl_cell()
+    if shape == ():
+        return ufl.FiniteElement(family, cell, degree)
+    if len(shape) == 1:
+        return ufl.VectorElement(family, cell, degree, dim=shape[0])
+    return ufl.TensorElement(family, cell, degree, shape=shape)
+
+
+def mixed_element(elements: Sequence[Any]) -> Any:
+    """A mixed element of the given sub-elements."""
+    if _HAS_BASIX_UFL:
+        return _basix_ufl.mixed_element(list(elements))
+    return ufl.MixedElement(list(elements))
+
+
+def function_space(msh, family: str | Any, degree: int | None = None, shape: tuple[int, ...] = ()):
+    """A function space from (family, degree, shape) or from an element made by :func:`element`."""
+    el = element(msh, family, degree, shape) if isinstance(family, str) else family
+    if _HAS_LOWER_FUNCTIONSPACE:
+        return dolfinx.fem.functionspace(msh, el)
+    return dolfinx.fem.FunctionSpace(msh, el)
+
+
+# --------------------------------------------------------------------------- forms and vectors
+def form(a: ufl.Form, form_compiler_options: dict | None = None, jit: dict | None = None):
+    """Compile a UFL form with the project's JIT options (keywords renamed in 0.6+)."""
+    kwargs = {_JIT_KEY: jit_options(jit)}
+    if form_compiler_options:
+        kwargs[_FC_KEY] = form_compiler_options
+    return dolfinx.fem.form(a, **kwargs)
+
+
+def petsc_vec(u: dolfinx.fem.Function):
+    """The PETSc Vec that wraps a Function's dof array (``u.vector`` in 0.5, ``u.x.petsc_vec`` later)."""
+    x = u.x
+    return x.petsc_vec if hasattr(x, "petsc_vec") else u.vector
+
+
+def apply_lifting(b, a, bcs, x0=None, scale: float = 1.0) -> None:
+    """``dolfinx.fem.petsc.apply_lifting`` with the scale keyword renamed (scale → alpha)."""
+    dolfinx.fem.petsc.apply_lifting(b, a, bcs=bcs, x0=x0 if x0 is not None else [], **{_LIFT_KEY: scale})
+
+
+def set_bc(b, bcs, x0=None, scale: float = 1.0) -> None:
+    """``dolfinx.fem.petsc.set_bc`` with the scale keyword renamed (scale → alpha)."""
+    dolfinx.fem.petsc.set_bc(b, bcs, x0, **{_SETBC_KEY: scale})
+
+
+def interpolation_points(V):
+    """Reference interpolation points of a space's element (property in 0.5, method later)."""
+    pts = V.element.interpolation_points
+    return pts() if callable(pts) else pts
+
+
+def expression(e: ufl.core.expr.Expr, V) -> dolfinx.fem.Expression:
+    """An Expression evaluable at V's interpolation points (for ``Function.interpolate``)."""
+    return dolfinx.fem.Expression(e, interpolation_points(V), **{_EXPR_JIT_KEY: jit_options()})
+
+
+def interpolate(u: dolfinx.fem.Function, e) -> None:
+    """Interpolate a UFL expression, a Function or a callable into ``u``."""
+    if isinstance(e, ufl.core.expr.Expr) and not isinstance(e, dolfinx.fem.Function):
+        u.interpolate(expression(e, u.function_space))
+    else:
+        u.interpolate(e)
+    u.x.scatter_forward()
+
+
+def collapse(V):
+    """``V.collapse()`` returning (space, dof map) in every version."""
+    out = V.collapse()
+    return out if isinstance(out, tuple) else (out, None)
+
+
+# --------------------------------------------------------------------------- meshes
+def gmsh_model_to_mesh(model, comm, rank: int = 0, gdim: int = 3):
+    """Convert a gmsh model (living on ``rank``) to (mesh, cell_tags, facet_tags) on ``comm``.
+
+    dolfinx 0.5 and 0.9 return a 3-tuple; newer versions return a MeshData object.
+    """
+    from dolfinx.io import gmshio
+
+    out = gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    if isinstance(out, tuple):
+        return out[0], out[1], out[2]
+    return out.mesh, out.cell_tags, out.facet_tags  # pragma: no cover - dolfinx >= 0.10
+
+
+def mesh_cell_count(msh) -> int:
+    """Global number of cells."""
+    tdim = msh.topology.dim
+    return msh.topology.index_map(tdim).size_global
+
+
+def versions() -> dict[str, str]:
+    """Versions of the numerical stack (for summaries and ``nemablend doctor``)."""
+    import basix
+    import ffcx
+    import mpi4py
+    import petsc4py
+    from petsc4py import PETSc
+
+    return {
+        "dolfinx": DOLFINX_VERSION,
+        "ufl": getattr(ufl, "__version__", "?"),
+        "basix": basix.__version__,
+        "ffcx": ffcx.__version__,
+        "petsc4py": petsc4py.__version__,
+        "PETSc": ".".join(str(v) for v in PETSc.Sys.getVersion()),
+        "mpi4py": mpi4py.__version__,
+    }

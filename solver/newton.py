@@ -1,0 +1,306 @@
+"""The one Newton of nemablend: energy descent with inertia correction (2D and 3D share it).
+
+Why this Newton (see ``docs/solvers.md`` and ../shared/notes/feasibility-facts.md): residual
+line-search Newton (SNES newtonls/newtontr) converges to the flat *saddle* of an actuated sheet,
+stalls, or follows a wrong branch. Minimising the energy instead, every step solves
+
+    (H + α M) δu = −R,
+
+where H = D²E is factorised by MUMPS LDLᵀ, whose count of negative pivots (INFOG(12)) is the
+inertia of H + αM. The shift α ≥ 0 is raised until the matrix has the expected number of negative
+pivots (0 for a pure minimisation), so δu is a descent direction; an Armijo backtracking line
+search on E then accepts a step, and α is reduced after each accepted step so that Newton's
+quadratic convergence returns near the minimiser. At convergence the factorisation with α = 0
+certifies the state: 0 negative pivots means a strict local minimum (on the discrete space with
+its boundary conditions) — the *stability certificate* reported in every summary.
+
+One MUMPS matrix is reused for every shift (the shift is added in place), so the symbolic
+analysis is done once per solve and each re-shift costs one numeric factorisation.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Callable
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc
+import numpy as np
+import ufl
+from petsc4py import PETSc
+
+from solver import compat
+from solver.mpiutils import assemble_scalar, print0
+
+#: PETSc options for the factorisation (a named dict; every problem gets its own prefix)
+MUMPS_LDLT: dict[str, object] = {
+    "ksp_type": "preonly",
+    "pc_type": "cholesky",
+    "pc_factor_mat_solver_type": "mumps",
+    "mat_mumps_icntl_14": 80,  # workspace increase (%): thin slabs fill in more than MUMPS guesses
+    "mat_mumps_icntl_24": 1,  # detect null pivots instead of dividing by ~0
+    "mat_mumps_cntl_3": 1e-12,  # (relative) null-pivot threshold used with ICNTL(24)
+}
+
+
+class NewtonError(RuntimeError):
+    """The minimisation failed; the message names the reason. ``u`` holds the last accepted iterate."""
+
+
+@dataclasses.dataclass
+class NewtonOptions:
+    """Tolerances and knobs of :class:`InertiaNewton` (defaults are measured, see benchmarks)."""
+
+    atol: float = 1e-10  #: absolute tolerance on the residual l2 norm
+    rtol: float = 1e-9  #: relative tolerance on the residual l2 norm (vs the first iterate)
+    stol: float = 1e-12  #: converged when the step is below stol·(1+‖u‖) and the residual is small-ish
+    max_it: int = 200
+    shift0: float = 1e-4  #: first non-zero shift tried (relative to the scale of the shift matrix)
+    shift_increase: float = 10.0  #: growth of α until a first shift has worked in this solve
+    shift_refine: float = 2.0  #: growth of α once a shift is known to work (stay near the inertia bound)
+    shift_decrease: float = 0.25
+    shift_max: float = 1e12
+    armijo: float = 1e-4
+    backtrack: float = 0.5
+    min_step: float = 1e-8
+    expected_negative: int = 0  #: negative pivots a minimiser's Hessian has (0; >0 for KKT systems)
+    max_step_norm: float | None = None  #: cap on ‖δu‖∞ (trust-region-like safeguard), None: off
+    verbose: bool = True
+    prefix: str = "nb_"  #: PETSc options prefix (unique per problem)
+    petsc_options: dict = dataclasses.field(default_factory=lambda: dict(MUMPS_LDLT))
+
+
+@dataclasses.dataclass
+class NewtonResult:
+    """What a solve did (all counts global)."""
+
+    converged: bool
+    iterations: int
+    residual_norm: float
+    energy: float
+    negative_eigenvalues: int | None  #: negative pivots of the unshifted Hessian at the final state
+    zero_pivots: int | None
+    stable: bool | None  #: strict local minimum certificate (None if not computed)
+    shifts: list[float]
+    history: list[dict]
+    wall_time: float
+    reason: str
+
+
+class InertiaNewton:
+    """Minimise E(u) over a dolfinx Function ``u`` with Dirichlet conditions ``bcs``.
+
+    Args:
+        energy: the energy E(u) as a UFL form (one source of truth: residual and Hessian are its
+            Gateaux derivatives, taken here with ``ufl.derivative``).
+        u: the unknown; its values are the initial guess and, on return, the solution.
+        bcs: Dirichlet conditions; ``u`` is set to their values before iterating, and increments
+            vanish on them.
+        shift_form: bilinear form of the SPD matrix M used for the shift (default: the L2 mass
+            matrix of u's space, which makes α a physical, mesh-independent number).
+        options: :class:`NewtonOptions`.
+        form_compiler_options: passed to FFCx (set quadrature degrees in the measures instead).
+    """
+
+    def __init__(self, energy: ufl.Form, u: dolfinx.fem.Function, bcs: list | None = None,
+                 shift_form: ufl.Form | None = None, options: NewtonOptions | None = None,
+                 form_compiler_options: dict | None = None) -> None:
+        self.u = u
+        self.bcs = bcs or []
+        self.opts = options or NewtonOptions()
+        V = u.function_space
+        self.comm = V.mesh.comm
+        v = ufl.TestFunction(V)
+        du = ufl.TrialFunction(V)
+        residual = ufl.derivative(energy, u, v)
+        jacobian = ufl.derivative(residual, u, du)
+        if shift_form is None:
+            shift_form = ufl.inner(du, v) * ufl.dx(domain=V.mesh, metadata={"quadrature_degree": 2 * _degree(V)})
+        t0 = time.perf_counter()
+        self.E = compat.form(energy, form_compiler_options)
+        self.R = compat.form(residual, form_compiler_options)
+        self.J = compat.form(jacobian, form_compiler_options)
+        self.Mform = compat.form(shift_form, form_compiler_options)
+        self.compile_time = time.perf_counter() - t0
+
+        self.A = dolfinx.fem.petsc.create_matrix(self.J)
+        self.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        self.M = dolfinx.fem.petsc.assemble_matrix(self.Mform, bcs=self.bcs, diagonal=0.0)
+        self.M.assemble()
+        self.b = dolfinx.fem.petsc.create_vector(self.R)
+        self.dx = self.b.duplicate()
+        self.x = compat.petsc_vec(u)
+        self.x_old = self.x.duplicate()
+
+        self.ksp = PETSc.KSP().create(self.comm)
+        self.ksp.setOptionsPrefix(self.opts.prefix)
+        popts = PETSc.Options()
+        for key, val in self.opts.petsc_options.items():
+            popts[f"{self.opts.prefix}{key}"] = val
+        self.ksp.setOperators(self.A)
+        self.ksp.setFromOptions()
+        self.timings = {"assemble": 0.0, "factor_solve": 0.0, "line_search": 0.0}
+
+    # ------------------------------------------------------------------ assembly
+    def energy(self) -> float:
+        """E(u) at the current u, summed over ranks."""
+        return assemble_scalar(self.E, self.comm)
+
+    def _residual(self) -> float:
+        with self.b.localForm() as loc:
+            loc.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(self.b, self.R)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        compat.set_bc(self.b, self.bcs, x0=self.x, scale=-1.0)  # zero on bc rows (u satisfies the bcs)
+        return self.b.norm()
+
+    def _hessian(self) -> None:
+        self.A.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(self.A, self.J, bcs=self.bcs)
+        self.A.assemble()
+
+    def _factor(self) -> tuple[bool, int, int]:
+        """Factorise A (numeric only after the first time); return (ok, negative pivots, null pivots)."""
+        pc = self.ksp.getPC()
+        try:
+            self.ksp.setOperators(self.A)
+            self.ksp.setUp()
+            fmat = pc.getFactorMatrix()
+            neg = int(fmat.getMumpsInfog(12))
+            null = int(fmat.getMumpsInfog(28)) if self.opts.petsc_options.get("mat_mumps_icntl_24") else 0
+            ok = pc.getFailedReason() == 0 if hasattr(pc, "getFailedReason") else True
+            return ok, neg, null
+        except PETSc.Error:
+            return False, -1, -1
+
+    def inertia(self) -> tuple[int, int]:
+        """(negative, null) pivots of the unshifted Hessian at the current u."""
+        self._hessian()
+        ok, neg, null = self._factor()
+        if not ok:
+            return -1, -1
+        return neg, null
+
+    # ------------------------------------------------------------------ the iteration
+    def solve(self, label: str = "") -> NewtonResult:
+        """Minimise; raise :class:`NewtonError` (u = last accepted iterate) if it fails."""
+        o = self.opts
+        t_start = time.perf_counter()
+        compat.set_bc(self.x, self.bcs)
+        self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        self.u.x.scatter_forward()
+        history: list[dict] = []
+        shifts: list[float] = []
+        alpha = 0.0
+        E = self.energy()
+        if not np.isfinite(E):
+            raise NewtonError(f"{label}: the initial energy is {E} (inverted or degenerate elements in the start?)")
+        t = time.perf_counter()
+        rnorm = self._residual()
+        r0 = max(rnorm, 1e-300)
+        self.timings["assemble"] += time.perf_counter() - t
+        converged, reason = False, "max_it"
+        it = 0
+        for it in range(1, o.max_it + 1):
+            if rnorm <= max(o.atol, o.rtol * r0):
+                converged, reason = True, "residual"
+                it -= 1
+                break
+            t = time.perf_counter()
+            self._hessian()
+            self.timings["assemble"] += time.perf_counter() - t
+            # --- inertia correction: shift until the factorisation has the expected inertia
+            t = time.perf_counter()
+            applied = 0.0
+            while True:
+                if alpha != applied:
+                    self.A.axpy(alpha - applied, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+                    applied = alpha
+                ok, neg, null = self._factor()
+                if ok and neg == o.expected_negative and null == 0:
+                    break
+                alpha = o.shift0 if alpha == 0.0 else alpha * (o.shift_refine if shifts else o.shift_increase)
+                if alpha > o.shift_max:
+                    self.timings["factor_solve"] += time.perf_counter() - t
+                    raise NewtonError(f"{label}: shift α exceeded {o.shift_max:g} without reaching the expected "
+                                      f"inertia ({neg} negative, {null} null pivots) — the problem is unbounded "
+                                      "below or rigid motions are not removed")
+            shifts.append(alpha)
+            self.ksp.solve(self.b, self.dx)
+            if self.ksp.getConvergedReason() <= 0:
+                raise NewtonError(f"{label}: linear solve failed, KSP reason {self.ksp.getConvergedReason()}")
+            self.dx.scale(-1.0)
+            self.timings["factor_solve"] += time.perf_counter() - t
+            # --- Armijo backtracking on the energy
+            t = time.perf_counter()
+            slope = self.b.dot(self.dx)  # R·δu < 0 for a descent direction
+            if o.max_step_norm is not None:
+                dmax = self.dx.norm(PETSc.NormType.NORM_INFINITY)
+                if dmax > o.max_step_norm:
+                    self.dx.scale(o.max_step_norm / dmax)
+                    slope = self.b.dot(self.dx)
+            self.x.copy(self.x_old)
+            step, accepted = 1.0, False
+            while step >= o.min_step:
+                self.x.waxpy(step, self.dx, self.x_old)
+                self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                E_new = self.energy()
+                if np.isfinite(E_new) and E_new <= E + o.armijo * step * slope:
+                    accepted = True
+                    break
+                # within round-off of E, a step that reduces the residual is accepted (quadratic phase)
+                if np.isfinite(E_new) and abs(E_new - E) <= 1e-13 * max(abs(E), 1.0):
+                    r_try = self._residual()
+                    if r_try < rnorm:
+                        accepted = True
+                        break
+                step *= o.backtrack
+            self.timings["line_search"] += time.perf_counter() - t
+            if not accepted:
+                self.x_old.copy(self.x)
+                self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                self._residual()
+                alpha = max(alpha * o.shift_increase, o.shift0)  # a shorter, more gradient-like step next
+                history.append({"it": it, "energy": E, "residual": rnorm, "shift": shifts[-1], "step": 0.0})
+                if alpha > o.shift_max:
+                    raise NewtonError(f"{label}: line search failed at every shift (energy {E:.12g}, residual {rnorm:.3e})")
+                continue
+            dnorm = step * self.dx.norm()
+            E = E_new
+            t = time.perf_counter()
+            rnorm = self._residual()
+            self.timings["assemble"] += time.perf_counter() - t
+            history.append({"it": it, "energy": E, "residual": rnorm, "shift": shifts[-1], "step": step,
+                            "negative_pivots": neg})
+            if o.verbose:
+                print0(f"  [{label or 'newton'}] it {it:3d}  E = {E:.12e}  |R| = {rnorm:.3e}  "
+                       f"shift = {shifts[-1]:.1e}  step = {step:.3g}", comm=self.comm)
+            alpha = alpha * o.shift_decrease if alpha > o.shift0 else 0.0
+            if dnorm <= o.stol * (1.0 + self.x.norm()) and rnorm <= 1e3 * max(o.atol, o.rtol * r0):
+                converged, reason = True, "step"
+                break
+        # --- stability certificate at the final state (unshifted Hessian)
+        neg, null = self.inertia() if converged else (None, None)
+        stable = None if neg is None or neg < 0 else (neg == o.expected_negative and null == 0)
+        res = NewtonResult(converged=converged, iterations=it, residual_norm=rnorm, energy=E,
+                           negative_eigenvalues=neg, zero_pivots=null, stable=stable, shifts=shifts,
+                           history=history, wall_time=time.perf_counter() - t_start, reason=reason)
+        if not converged:
+            raise NewtonError(f"{label}: no convergence in {o.max_it} iterations (residual {rnorm:.3e}, "
+                              f"energy {E:.12g})")
+        if o.verbose:
+            print0(f"  [{label or 'newton'}] converged ({reason}) in {it} its, |R| = {rnorm:.2e}, "
+                   f"E = {E:.12e}, inertia: {neg} negative / {null} null pivots "
+                   f"({'stable' if stable else 'NOT a strict minimum'})", comm=self.comm)
+        return res
+
+    def destroy(self) -> None:
+        """Free the PETSc objects (collective)."""
+        for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old):
+            obj.destroy()
+
+
+def _degree(V) -> int:
+    el = V.ufl_element()
+    return el.degree() if callable(getattr(el, "degree", None)) else int(getattr(el, "embedded_superdegree", 2))
