@@ -1,0 +1,320 @@
+r"""Energy densities of nematic polymer networks, written once for UFL, numpy and sympy.
+
+All densities are in the paper's scaling: the free energy divided by :math:`\tfrac12\mu a_0/a`
+(Ozenda, Sonnet & Virga, "A blend of stretching and bending in nematic polymer networks").
+Equation labels below are the paper's ``\label``\ s; ``docs/theory.md`` lists the errata.
+
+Two 2D models are provided (argument ``model``):
+
+``"area-preserving"``
+    the paper's model: the mid-surface is inextensible in area, ``det C = 1`` (eq. det_C=1),
+    f1 of eq. f_s and f3 of eq. f_b.  The formulas are the paper's, which *use* ``det C = 1``;
+    off the constraint they are not a 3D energy (the constraint must be enforced exactly).
+``"free-thickness"``
+    the generalisation in which the mid-surface may change its area, ``J = sqrt(det C)``; the
+    incompressible slab then changes its thickness (``phi'(x, 0) = 1/J``).  f1 is twice the 3D
+    density on ``C3 = diag(C, 1/det C)``; f3 is the J-generalised eq. f_b plus a term in
+    ``grad J``.  Both reduce to the paper's at ``J = 1``.  This is the model a 3D slab converges to.
+
+Conventions: ``C`` is the 2x2 right Cauchy-Green tensor of the mid-surface deformation ``y``
+(in reference coordinates), ``m`` the (unit, planar) imprinted director as a 2-vector,
+``H = tr(grad_s nu)/2`` and ``K = det(grad_s nu)`` the mean and Gaussian curvatures of the
+deformed surface with the normal ``nu = y_,1 x y_,2 / |.|``, ``a1hat = n . (grad_s nu) n`` with
+``n = (grad y) m / |(grad y) m|`` (eq. a_1_hat).
+"""
+from __future__ import annotations
+
+from typing import Any, Optional
+
+from .backend import ops_for
+
+AREA_PRESERVING = "area-preserving"
+FREE_THICKNESS = "free-thickness"
+MODELS = (AREA_PRESERVING, FREE_THICKNESS)
+
+__all__ = [
+    "AREA_PRESERVING", "FREE_THICKNESS", "MODELS",
+    "lambda1", "rho", "free_thickness_stretches", "C0", "C_free", "C_optimal",
+    "bulk_energy_density", "trace_formula", "step_length_inverse",
+    "stretching_density_f1", "bending_density_f3", "blended_energy_density",
+    "curvature_invariants", "kl_profile", "min_stretching_density",
+]
+
+
+def _check_model(model: str) -> None:
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+
+
+# ----------------------------------------------------------------------------------------------
+# parameters and optimal stretching tensors
+# ----------------------------------------------------------------------------------------------
+def rho(s0: Any, s: Any) -> Any:
+    """Actuation ratio ``rho = (1 + s)/(1 + s0)`` (``lambda1**4``, eq. lambda_1_2)."""
+    return (1 + s) / (1 + s0)
+
+
+def lambda1(s0: Any, s: Any) -> Any:
+    """Principal stretch along ``m`` of the area-preserving optimum, eq. lambda_1_2.
+
+    ``lambda1 = ((s + 1)/(s0 + 1))**(1/4)``; ``lambda2 = 1/lambda1``.
+    """
+    if _is_symbolic(s0, s):
+        import sympy as sp
+
+        return rho(s0, s) ** sp.Rational(1, 4)
+    return rho(s0, s) ** 0.25
+
+
+def free_thickness_stretches(s0: Any, s: Any) -> tuple:
+    """Principal stretches of the free-thickness optimum (the 3D spontaneous deformation).
+
+    Returns ``(rho**(1/3), rho**(-1/6), rho**(-1/6))``: along ``m``, along ``m_perp`` and across
+    the thickness.  Then ``C_free = rho**(2/3) m(x)m + rho**(-1/3) mp(x)mp = rho**(1/6) C0`` and
+    ``det C_free = rho**(1/3)`` (derived in tests/test_theory_symbolic.py).
+    """
+    r = rho(s0, s)
+    if _is_symbolic(s0, s):
+        import sympy as sp
+
+        return r ** sp.Rational(1, 3), r ** sp.Rational(-1, 6), r ** sp.Rational(-1, 6)
+    return r ** (1.0 / 3.0), r ** (-1.0 / 6.0), r ** (-1.0 / 6.0)
+
+
+def _is_symbolic(*xs: Any) -> bool:
+    return any(type(x).__module__.split(".")[0] == "sympy" for x in xs)
+
+
+def C0(m: Any, s0: Any, s: Any) -> Any:
+    """Minimiser of the stretching energy under ``det C = 1``, eq. C_stationary.
+
+    ``C0 = lambda1**2 m(x)m + lambda1**-2 m_perp(x)m_perp`` with ``m`` a 2-vector
+    (``(..., 2)`` arrays are batched).
+    """
+    ops = ops_for(m, s0, s)
+    l2 = lambda1(s0, s) ** 2
+    mp = ops.perp(m)
+    return l2 * ops.outer(m, m) + ops.outer(mp, mp) / l2
+
+
+def C_free(m: Any, s0: Any, s: Any) -> Any:
+    """Minimiser of the free-thickness stretching energy: ``rho**(2/3) m(x)m + rho**(-1/3) mp(x)mp``."""
+    ops = ops_for(m, s0, s)
+    lm, lp, _ = free_thickness_stretches(s0, s)
+    mp = ops.perp(m)
+    return lm ** 2 * ops.outer(m, m) + lp ** 2 * ops.outer(mp, mp)
+
+
+def C_optimal(m: Any, s0: Any, s: Any, model: str = AREA_PRESERVING) -> Any:
+    """``C0`` or ``C_free`` according to ``model``."""
+    _check_model(model)
+    return C0(m, s0, s) if model == AREA_PRESERVING else C_free(m, s0, s)
+
+
+def min_stretching_density(s0: Any, s: Any, model: str = AREA_PRESERVING) -> Any:
+    """Minimum of f1 over C: ``2 + 4/lambda1**2`` (area-preserving), ``6 rho**(-1/3)`` (free)."""
+    _check_model(model)
+    if model == AREA_PRESERVING:
+        return 2 + 4 / lambda1(s0, s) ** 2
+    return 6 * free_thickness_stretches(s0, s)[2] ** 2
+
+
+# ----------------------------------------------------------------------------------------------
+# 3D
+# ----------------------------------------------------------------------------------------------
+def bulk_energy_density(Cf: Any, m: Any, s0: Any, s: Any) -> Any:
+    r"""Neo-classical energy density of a nematic polymer network, eq. bulk_energy_density.
+
+    .. math:: F(C_f) = \operatorname{tr} C_f + \frac{s_0}{s+1}\, m\cdot C_f m
+              - \frac{s}{s+1}\frac{m\cdot C_f^2 m}{m\cdot C_f m},
+
+    scaled by ``mu a0/(2a)`` (eq. F_definition); the director is locked, ``n = Fm/|Fm|``
+    (eq. n), and ``det F = 1`` is *not* used (it is a constraint of the 3D problem).
+
+    Args:
+        Cf: 3x3 right Cauchy-Green tensor (UFL, numpy ``(..., 3, 3)`` or sympy).
+        m: imprinted director, a 3-vector or a planar 2-vector (padded with a zero).
+        s0, s: nematic order parameters at cross-linking and now.
+    """
+    ops = ops_for(Cf, m, s0, s)
+    m3 = ops.pad3(m)
+    Cm = ops.dot(Cf, m3)
+    mCm = ops.inner(m3, Cm)
+    return ops.tr(Cf) + s0 / (s + 1) * mCm - s / (s + 1) * ops.inner(Cm, Cm) / mCm
+
+
+def step_length_inverse(n: Any, s: Any, a: float = 1.0) -> Any:
+    """Inverse of ``L_n = a (I + s n(x)n)`` (eq. L_n): ``(I - s/(1+s) n(x)n)/a`` (numpy).
+
+    Eq. L_n_inverse of the paper prints ``m(x)n`` in place of ``n(x)n`` (erratum).
+    """
+    ops = ops_for(n, s)
+    return (ops.identity(3) - s / (1 + s) * ops.outer(n, n)) / a
+
+
+def trace_formula(F: Any, m: Any, s0: Any, s: Any, a0: float = 1.0, a: float = 1.0) -> Any:
+    r"""``tr(F^T L_n^{-1} F L_m) * a/a0`` straight from the definitions (eqs. L_m, L_n, n,
+    energy_density), with ``n = Fm/|Fm|``; numpy, batched ``(..., 3, 3)``.
+
+    Equals :func:`bulk_energy_density` of ``C_f = F^T F`` for every F (checked in the tests);
+    the factor ``a/a0`` removes the scaling of eq. F_definition.
+    """
+    import numpy as np
+
+    F = np.asarray(F)
+    m3 = np.asarray(m)
+    if m3.shape[-1] == 2:
+        m3 = np.concatenate([m3, np.zeros(m3.shape[:-1] + (1,))], axis=-1)
+    m3 = np.broadcast_to(m3, F.shape[:-1])
+    Fm = np.einsum("...ij,...j->...i", F, m3)
+    n = Fm / np.sqrt(np.sum(Fm * Fm, axis=-1))[..., None]
+    Lm = a0 * (np.eye(3) + s0 * m3[..., :, None] * m3[..., None, :])
+    Ln = a * (np.eye(3) + s * n[..., :, None] * n[..., None, :])
+    M = np.swapaxes(F, -1, -2) @ np.linalg.solve(Ln, F) @ Lm
+    return np.trace(M, axis1=-2, axis2=-1) * a / a0
+
+
+# ----------------------------------------------------------------------------------------------
+# 2D (blended) densities
+# ----------------------------------------------------------------------------------------------
+def _invariants(C, m, ops):
+    Cm = ops.dot(C, m)
+    return ops.tr(C), ops.inner(m, Cm), ops.det(C), Cm
+
+
+def stretching_density_f1(C: Any, m: Any, s0: Any, s: Any, model: str = AREA_PRESERVING) -> Any:
+    r"""O(h) coefficient f1 of the blended energy (energy per unit reference area = h f1 + h^3 f3).
+
+    ``"area-preserving"`` -- eq. f_s (valid for ``det C = 1``):
+
+    .. math:: f_1 = 2\Big\{1 + \frac{1}{s+1}\Big[\operatorname{tr}C + s_0\,m\cdot Cm
+              + \frac{s}{m\cdot Cm}\Big]\Big\}
+
+    ``"free-thickness"`` -- ``2 F(diag(C, 1/det C))`` (with ``J**2 = det C``):
+
+    .. math:: f_1 = 2\Big\{\frac{1}{J^2} + \frac{1}{s+1}\Big[\operatorname{tr}C + s_0\,m\cdot Cm
+              + \frac{sJ^2}{m\cdot Cm}\Big]\Big\}
+
+    Note the paper's ``f_s = h f1 - 2h`` (eq. f_1): the constant ``2h`` *is* included here.
+
+    Args:
+        C: 2x2 stretching tensor ``(grad y)^T grad y``.
+        m: planar director (2-vector).
+        s0, s: order parameters.
+        model: ``"area-preserving"`` or ``"free-thickness"``.
+    """
+    _check_model(model)
+    ops = ops_for(C, m, s0, s)
+    trC, a2, detC, _ = _invariants(C, m, ops)
+    if model == AREA_PRESERVING:
+        return 2 * (1 + (trC + s0 * a2 + s / a2) / (s + 1))
+    return 2 * (1 / detC + (trC + s0 * a2 + s * detC / a2) / (s + 1))
+
+
+def bending_density_f3(C: Any, m: Any, H: Any, K: Any, a1hat: Any, s0: Any, s: Any,
+                       model: str = AREA_PRESERVING, gradJ: Optional[Any] = None) -> Any:
+    r"""O(h^3) coefficient f3 of the blended energy.
+
+    ``"area-preserving"`` -- eq. f_b (``det C = 1``, ``a^2 = m.Cm``):
+
+    .. math:: f_3 = \frac23\Big\{2(8H^2-K) + \frac{1}{s+1}\Big[\Big(\frac{3s}{a^2} - s_0a^2
+              - \operatorname{tr}C\Big)K - \frac{4s}{a^2}(2H-\hat a_1)\hat a_1\Big]\Big\}
+
+    ``"free-thickness"`` -- with ``J**2 = det C`` the profile is ``phi = chi(x3/J)``
+    (``chi`` the J = 1 profile of eq. phi_powers) and
+
+    .. math:: f_3 = \frac{2}{3J^2}\Big\{\frac{2(8H^2-K)}{J^2} + \frac{1}{s+1}\Big[\Big(
+              \frac{3sJ^2}{a^2} - s_0a^2 - \operatorname{tr}C\Big)K
+              - \frac{4sJ^2}{a^2}(2H-\hat a_1)\hat a_1\Big]\Big\} + f_3^{\nabla J},
+
+    .. math:: f_3^{\nabla J} = \frac{2}{3J^4}\Big\{|g|^2 + \frac{s_0}{s+1}(g\cdot m)^2
+              - \frac{s}{s+1}\Big[\frac{2(g\cdot m)(g\cdot Cm) + (g\cdot m)^2/J^2}{a^2}
+              - \frac{|Cm|^2 (g\cdot m)^2}{a^4}\Big]\Big\},\quad g = \nabla J,
+
+    which comes from ``grad phi = -x3 grad J / J**2 + O(x3**2)`` (it vanishes for the paper's
+    model and for any uniform J, e.g. on the free-thickness optimum).  ``gradJ=None`` omits it.
+
+    Args:
+        C: 2x2 stretching tensor.
+        m: planar director (2-vector).
+        H, K: mean and Gaussian curvature of the deformed surface (``H = tr(grad_s nu)/2``).
+        a1hat: ``n . (grad_s nu) n`` (eq. a_1_hat).
+        s0, s: order parameters.
+        model: ``"area-preserving"`` or ``"free-thickness"``.
+        gradJ: reference gradient of ``J = sqrt(det C)`` (2-vector), free-thickness model only.
+    """
+    _check_model(model)
+    ops = ops_for(C, m, H, K, a1hat, s0, s, *(() if gradJ is None else (gradJ,)))
+    trC, a2, detC, Cm = _invariants(C, m, ops)
+    if model == AREA_PRESERVING:
+        br = (3 * s / a2 - s0 * a2 - trC) * K - 4 * s / a2 * (2 * H - a1hat) * a1hat
+        return 2 * (2 * (8 * H ** 2 - K) + br / (s + 1)) / 3
+    J2 = detC
+    br = (3 * s * J2 / a2 - s0 * a2 - trC) * K - 4 * s * J2 / a2 * (2 * H - a1hat) * a1hat
+    f3 = 2 * (2 * (8 * H ** 2 - K) / J2 + br / (s + 1)) / (3 * J2)
+    if gradJ is not None:
+        g = gradJ
+        gm = ops.inner(g, m)
+        gg = ops.inner(g, g)
+        gCm = ops.inner(g, Cm)
+        CmCm = ops.inner(Cm, Cm)
+        f3 = f3 + 2 * (gg + s0 / (s + 1) * gm ** 2
+                       - s / (s + 1) * ((2 * gm * gCm + gm ** 2 / J2) / a2 - CmCm * gm ** 2 / a2 ** 2)
+                       ) / (3 * J2 ** 2)
+    return f3
+
+
+def blended_energy_density(C: Any, m: Any, H: Any, K: Any, a1hat: Any, h: Any, s0: Any, s: Any,
+                           model: str = AREA_PRESERVING, gradJ: Optional[Any] = None) -> Any:
+    r"""Energy per unit reference area ``h f1 + h^3 f3`` (eq. energy_splitting), 2h the thickness.
+
+    This is ``\int_{-h}^{h} F(C_f) dx3`` up to O(h^5) -- the spec's scaling: it contains the
+    constant ``2h`` (per unit area, area-preserving model) that the paper's f_s drops.
+    """
+    return (h * stretching_density_f1(C, m, s0, s, model)
+            + h ** 3 * bending_density_f3(C, m, H, K, a1hat, s0, s, model, gradJ))
+
+
+# ----------------------------------------------------------------------------------------------
+# kinematic helpers
+# ----------------------------------------------------------------------------------------------
+def curvature_invariants(grad_y: Any, grad_nu: Any, m: Any) -> tuple:
+    r"""``(H, K, a1hat)`` from ``grad y`` and ``grad nu`` (both 3x2, reference gradients).
+
+    With ``B = (grad y)^T grad nu`` (symmetric, ``= (grad y)^T (grad_s nu) grad y``, eq.
+    curvature_tensor_old) and ``C = (grad y)^T grad y``:
+    ``H = tr(C^{-1} B)/2``, ``K = det B / det C``, ``a1hat = m.Bm / m.Cm`` (eq. a_1_hat).
+    Works for UFL (``grad_nu = ufl.grad(nu)``), numpy ``(..., 3, 2)`` and sympy.
+    """
+    ops = ops_for(grad_y, grad_nu, m)
+    Gt = ops.transpose(grad_y)
+    C = ops.matmul(Gt, grad_y)
+    B = ops.matmul(Gt, grad_nu)
+    H = ops.tr(ops.matmul(ops.inv(C), B)) / 2
+    K = ops.det(B) / ops.det(C)
+    a1hat = ops.inner(m, ops.dot(B, m)) / ops.inner(m, ops.dot(C, m))
+    return H, K, a1hat
+
+
+def kl_profile(x3: Any, H: Any, K: Any, J: Any = 1.0, exact: bool = False) -> Any:
+    r"""Modified Kirchhoff-Love profile ``phi(x, x3)`` (numpy).
+
+    Incompressibility, ``det F = phi' sqrt(det C) (1 + 2H phi + K phi^2) = 1`` (exact, even with
+    the ``grad phi`` terms), integrates to ``phi + H phi^2 + K phi^3/3 = x3/J``.
+    ``exact=False`` returns the cubic of eq. phi_powers in ``t = x3/J``,
+    ``t - H t^2 + (6H^2 - K) t^3/3``; ``exact=True`` solves the cubic by Newton's method
+    (works on complex arrays too, for complex-step differentiation).
+    """
+    import numpy as np
+
+    t = np.asarray(x3) / J
+    phi = t - H * t ** 2 + (6 * H ** 2 - K) * t ** 3 / 3
+    if not exact:
+        return phi
+    for _ in range(50):
+        g = phi + H * phi ** 2 + K * phi ** 3 / 3 - t
+        dphi = g / (1 + 2 * H * phi + K * phi ** 2)
+        phi = phi - dphi
+        if np.all(np.abs(dphi) <= 1e-15 * (1 + np.abs(phi))):
+            break
+    return phi
