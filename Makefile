@@ -1,5 +1,7 @@
 # nemablend: `make demo` and `make test` do their own set-up (scripts/setup) on Debian 12 or 13.
-PY      := .venv/bin/python
+# One venv per Debian release (the checkout may be shared with a Debian 13 chroot).
+VENV    := .venv/$(shell . /etc/os-release && echo $$VERSION_CODENAME)
+PY      := $(VENV)/bin/python
 NP      ?= 2
 # Open MPI refuses to run as root unless told; 2 cores here, so oversubscribe beyond them.
 MPIRUN  := mpirun -n $(NP) $(if $(filter 0,$(shell id -u)),--allow-run-as-root) --oversubscribe
@@ -9,7 +11,7 @@ DEMO_OUT ?= results/demo
 .PHONY: setup test test-serial test-mpi test-slow demo doctor clean
 
 setup:
-	@bash scripts/setup
+	@VENV=$(VENV) bash scripts/setup
 
 ## test: serial suite, then the `mpi`-marked subset under mpirun -n 2 (slow tests excluded)
 test: setup
@@ -31,7 +33,7 @@ demo: setup
 	@echo "demo: results in $(DEMO_OUT)/ (summary.json, PNG figures, ParaView files)"
 
 doctor: setup
-	.venv/bin/nemablend doctor
+	$(VENV)/bin/nemablend doctor
 
 clean:
 	rm -rf .venv results .cache

@@ -66,6 +66,10 @@ class NewtonOptions:
     min_step: float = 1e-8
     expected_negative: int = 0  #: negative pivots a minimiser's Hessian has (0; >0 for KKT systems)
     max_step_norm: float | None = None  #: cap on ‖δu‖∞ (trust-region-like safeguard), None: off
+    escape_saddles: bool = True  #: leave a converged unstable state along a negative-curvature direction
+    max_escapes: int = 5
+    escape_size: float = 1e-2  #: first trial size of the escape step (‖δu‖∞, in the units of u)
+    escape_seed: int = 20250101  #: seed of the random start of the inverse iteration (reproducible)
     verbose: bool = True
     prefix: str = "nb_"  #: PETSc options prefix (unique per problem)
     petsc_options: dict = dataclasses.field(default_factory=lambda: dict(MUMPS_LDLT))
@@ -182,6 +186,71 @@ class InertiaNewton:
             return -1, -1
         return neg, null
 
+    def negative_curvature_direction(self, iterations: int = 40) -> tuple[PETSc.Vec, float]:
+        """A direction d of negative curvature of E at u and its Rayleigh quotient dᵀHd / dᵀMd.
+
+        Shift-invert inverse iteration with H + σM positive definite (σ from the inertia loop)
+        converges to the eigenvector of the *smallest* eigenvalue of H relative to M. The start is
+        a seeded random vector (documented, reproducible symmetry breaking); bc rows stay zero.
+        """
+        self._hessian()
+        sigma, applied = max(self.opts.shift0, 1e-8), 0.0
+        while True:
+            self.A.axpy(sigma - applied, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            applied = sigma
+            ok, neg, null = self._factor()
+            if ok and neg == 0 and null == 0:
+                break
+            sigma *= self.opts.shift_increase
+            if sigma > self.opts.shift_max:
+                raise NewtonError("negative-curvature search: no positive-definite shift found")
+        d = self.dx.duplicate()
+        w = self.dx.duplicate()
+        rng = np.random.default_rng(self.opts.escape_seed + self.comm.rank)
+        d.array[:] = rng.standard_normal(d.getLocalSize())
+        compat.set_bc(d, self.bcs, scale=0.0)
+        for _ in range(iterations):
+            self.M.mult(d, w)
+            self.ksp.solve(w, d)
+            compat.set_bc(d, self.bcs, scale=0.0)
+            d.scale(1.0 / d.norm())
+        self.M.mult(d, w)
+        dMd = d.dot(w)
+        self.A.mult(d, w)
+        rayleigh = d.dot(w) / dMd - sigma
+        w.destroy()
+        return d, rayleigh
+
+    def _escape(self, E: float, label: str) -> tuple[bool, float]:
+        """Move off a converged saddle along ±d, the step found by growing trial sizes; (moved?, new E)."""
+        d, rq = self.negative_curvature_direction()
+        if rq >= 0:
+            d.destroy()
+            return False, E
+        d.scale(1.0 / max(d.norm(PETSc.NormType.NORM_INFINITY), 1e-300))
+        self.x.copy(self.x_old)
+        size, best = self.opts.escape_size, None
+        for _ in range(30):
+            for sign in (1.0, -1.0):
+                self.x.waxpy(sign * size, d, self.x_old)
+                self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                E_try = self.energy()
+                if np.isfinite(E_try) and E_try < E - 1e-10 * max(abs(E), 1.0):
+                    best = (sign * size, E_try)
+                    break
+            if best is not None:
+                break
+            size *= 2.0
+        d.destroy()
+        if best is None:
+            self.x_old.copy(self.x)
+            self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            return False, E
+        if self.opts.verbose:
+            print0(f"  [{label or 'newton'}] unstable state (curvature {rq:.3e}): escaping along the "
+                   f"lowest mode, step {best[0]:.3g}, E {E:.10e} -> {best[1]:.10e}", comm=self.comm)
+        return True, best[1]
+
     # ------------------------------------------------------------------ the iteration
     def solve(self, label: str = "") -> NewtonResult:
         """Minimise; raise :class:`NewtonError` (u = last accepted iterate) if it fails."""
@@ -201,12 +270,20 @@ class InertiaNewton:
         r0 = max(rnorm, 1e-300)
         self.timings["assemble"] += time.perf_counter() - t
         converged, reason = False, "max_it"
-        it = 0
-        for it in range(1, o.max_it + 1):
-            if rnorm <= max(o.atol, o.rtol * r0):
-                converged, reason = True, "residual"
-                it -= 1
+        it, escapes, done = 0, 0, 0
+        while it < o.max_it:
+            if rnorm <= max(o.atol, o.rtol * r0) or done:
+                neg, null = self.inertia()
+                if (o.escape_saddles and escapes < o.max_escapes and neg > o.expected_negative):
+                    moved, E = self._escape(E, label)
+                    escapes += 1
+                    if moved:
+                        rnorm, done, alpha = self._residual(), 0, 0.0
+                        r0 = max(rnorm, 1e-300)
+                        continue
+                converged, reason = True, reason if done else "residual"
                 break
+            it += 1
             t = time.perf_counter()
             self._hessian()
             self.timings["assemble"] += time.perf_counter() - t
@@ -278,10 +355,10 @@ class InertiaNewton:
                        f"shift = {shifts[-1]:.1e}  step = {step:.3g}", comm=self.comm)
             alpha = alpha * o.shift_decrease if alpha > o.shift0 else 0.0
             if dnorm <= o.stol * (1.0 + self.x.norm()) and rnorm <= 1e3 * max(o.atol, o.rtol * r0):
-                converged, reason = True, "step"
-                break
-        # --- stability certificate at the final state (unshifted Hessian)
-        neg, null = self.inertia() if converged else (None, None)
+                done, reason = 1, "step"
+        # --- stability certificate at the final state (unshifted Hessian, computed above)
+        if not converged:
+            neg, null = None, None
         stable = None if neg is None or neg < 0 else (neg == o.expected_negative and null == 0)
         res = NewtonResult(converged=converged, iterations=it, residual_norm=rnorm, energy=E,
                            negative_eigenvalues=neg, zero_pivots=null, stable=stable, shifts=shifts,

@@ -80,8 +80,20 @@ def test_newton_leaves_saddle_and_certifies_minimum():
 @pytest.mark.mpi
 def test_certificate_flags_the_saddle():
     u, E, bcs = make_problem(16, perturb=0.0)  # exactly the trivial state: residual 0 at the start
-    newton = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix="test_saddle_", verbose=False))
+    opts = NewtonOptions(prefix="test_saddle_", verbose=False, escape_saddles=False)
+    newton = InertiaNewton(E, u, bcs, options=opts)
     res = newton.solve("saddle")
     assert res.iterations == 0 and res.converged
     assert res.negative_eigenvalues == 1 and res.stable is False  # one unstable mode: λ₁ < 30 < λ₂
+    newton.destroy()
+
+
+@pytest.mark.mpi
+def test_escape_from_exact_saddle():
+    """Started exactly on the saddle (zero residual), the Newton leaves it along the lowest mode."""
+    u, E, bcs = make_problem(24, perturb=0.0)
+    newton = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix="test_escape_", verbose=False))
+    res = newton.solve("escape")
+    assert res.converged and res.stable and res.negative_eigenvalues == 0
+    assert abs(res.energy - spectral_minimum()) < 3e-5 * 12.35  # the buckled minimum, as above
     newton.destroy()
