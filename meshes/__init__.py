@@ -1,0 +1,564 @@
+"""nemablend.meshes: reference domains S (2D triangulations) and thin slabs S×[−h, h] extruded from them.
+
+Pipeline (every builder goes through it, so that every mesh is checked the same way):
+
+1. a **triangulation** of S on rank 0 — numpy arrays (points (N, 2), triangles (M, 3), tagged
+   boundary edges) — from a structured generator (:func:`rectangle_triangulation` with
+   ``kind="structured"``: bit-identical on every gmsh version, used by the tests), from gmsh
+   (:func:`rectangle_triangulation` ``kind="gmsh"``, :func:`disk_triangulation`, with a size field for
+   grading), or from any file meshio reads (:func:`read_triangulation`);
+2. :func:`check_triangulation` — clear errors for broken input (NaN coordinates, degenerate or
+   duplicate triangles, unused vertices, edges shared by more than two triangles, a disconnected S);
+3. either a 2D dolfinx mesh of S (:func:`mesh_2d`, e.g. ``rectangle_2d``/``disk_2d``, for the 2D
+   sheet solver) or the **extruded slab** (:func:`slab_3d`): N layers of prisms, each split into
+   three tetrahedra conformingly, mirror-symmetric about the mid-surface when N is even;
+4. the arrays are put into a gmsh *discrete* model on rank 0 and distributed by
+   ``solver.compat.gmsh_model_to_mesh`` (one code path for generated and user meshes).
+
+Tags (:data:`TAGS`): facets ``bottom`` (x₃ = −h), ``top`` (x₃ = +h), ``lateral`` (∂S×[−h, h], also
+split by the 2D edge tags of S as ``lateral_<name>``), ``mid`` (the interior facets on x₃ = 0, only
+for an even number of layers); cells carry their layer index 1..N.
+
+In-plane resolution (``size``, grading via ``size_field``/``y_levels``) and the through-thickness
+resolution (``layers``, ``levels``) are separate parameters. By default the slab is built in the
+*scaled* thickness coordinate ζ = x₃/h ∈ [−1, 1] (``h=1``): the 3D solver keeps h a ``fem.Constant``
+and scales ∂/∂x₃ = h⁻¹∂/∂ζ, so one mesh and one compiled form serve every thickness.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+#: integer values of the named facet tags of a slab (lateral sub-tags start at 10)
+TAGS: dict[str, int] = {"bottom": 1, "top": 2, "lateral": 3, "mid": 4}
+#: 2D boundary-edge tags of the generated domains (also the offsets of ``lateral_<name>`` in 3D)
+RECTANGLE_EDGES: dict[str, int] = {"y0": 1, "x1": 2, "y1": 3, "x0": 4}  # y=0, x=L, y=W, x=0
+DISK_EDGES: dict[str, int] = {"rim": 1}
+
+
+class MeshError(ValueError):
+    """A mesh (generated or read) is unusable; the message says what is wrong and where."""
+
+
+@dataclasses.dataclass
+class Triangulation:
+    """A triangulation of the reference domain S (lives on rank 0; other ranks hold empty arrays).
+
+    Attributes:
+        points: (N, 2) vertex coordinates.
+        triangles: (M, 3) vertex indices.
+        edges: (K, 2) boundary edges (vertex indices); may be empty (then found automatically).
+        edge_tags: (K,) integer tag of each boundary edge.
+        edge_names: name → tag of the boundary parts (e.g. ``{"y0": 1, ...}``).
+    """
+
+    points: np.ndarray
+    triangles: np.ndarray
+    edges: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    edge_tags: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    edge_names: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def num_triangles(self) -> int:
+        return int(self.triangles.shape[0])
+
+
+def _comm(comm):
+    if comm is None:
+        from mpi4py import MPI
+
+        return MPI.COMM_WORLD
+    return comm
+
+
+def _empty() -> Triangulation:
+    return Triangulation(np.zeros((0, 2)), np.zeros((0, 3), dtype=np.int64))
+
+
+# ============================================================================ checks
+def boundary_edges(triangles: np.ndarray) -> np.ndarray:
+    """Edges (sorted vertex pairs) that belong to exactly one triangle."""
+    e = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    return uniq[counts == 1]
+
+
+def check_triangulation(tri: Triangulation, name: str = "mesh") -> Triangulation:
+    """Validate a triangulation and orient its triangles counter-clockwise.
+
+    Raises:
+        MeshError: naming the first problem found (with an index or a coordinate).
+    """
+    p, t = np.asarray(tri.points, dtype=np.float64), np.asarray(tri.triangles, dtype=np.int64)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise MeshError(f"{name}: points must be an (N, 2) array, got shape {p.shape}")
+    if t.ndim != 2 or t.shape[1] != 3:
+        raise MeshError(f"{name}: triangles must be an (M, 3) array, got shape {t.shape}")
+    if p.shape[0] < 3 or t.shape[0] < 1:
+        raise MeshError(f"{name}: empty mesh ({p.shape[0]} vertices, {t.shape[0]} triangles)")
+    if not np.all(np.isfinite(p)):
+        raise MeshError(f"{name}: vertex {int(np.argwhere(~np.isfinite(p))[0, 0])} has a non-finite coordinate")
+    if t.min() < 0 or t.max() >= p.shape[0]:
+        raise MeshError(f"{name}: triangle vertex index out of range [0, {p.shape[0]})")
+    if np.any((t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2])):
+        bad = int(np.argwhere((t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2]))[0, 0])
+        raise MeshError(f"{name}: triangle {bad} repeats a vertex {t[bad].tolist()}")
+    d1, d2 = p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]
+    area2 = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    scale = np.max(np.ptp(p, axis=0)) ** 2
+    tiny = np.abs(area2) <= 1e-12 * scale
+    if np.any(tiny):
+        bad = int(np.argwhere(tiny)[0, 0])
+        raise MeshError(f"{name}: triangle {bad} is degenerate (zero area) at {p[t[bad]].mean(axis=0).tolist()}")
+    t = t.copy()
+    neg = area2 < 0
+    t[neg] = t[neg][:, [0, 2, 1]]  # counter-clockwise
+    st = np.sort(t, axis=1)
+    if np.unique(st, axis=0).shape[0] != st.shape[0]:
+        raise MeshError(f"{name}: duplicate triangles")
+    used = np.zeros(p.shape[0], dtype=bool)
+    used[t.ravel()] = True
+    if not used.all():
+        raise MeshError(f"{name}: {int((~used).sum())} vertices belong to no triangle (e.g. vertex "
+                        f"{int(np.argwhere(~used)[0, 0])}); remove them")
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    if counts.max() > 2:
+        bad = uniq[counts > 2][0]
+        raise MeshError(f"{name}: edge {bad.tolist()} is shared by {counts.max()} triangles (non-manifold)")
+    # connectivity (S must be one piece: a free floating second piece has its own rigid motions)
+    import scipy.sparse as sp
+    import scipy.sparse.csgraph as csg
+
+    inner = uniq[counts == 2]
+    g = sp.coo_matrix((np.ones(len(inner)), (inner[:, 0], inner[:, 1])), shape=(p.shape[0],) * 2)
+    g = g + sp.coo_matrix((np.ones(len(uniq)), (uniq[:, 0], uniq[:, 1])), shape=(p.shape[0],) * 2)
+    ncomp, _ = csg.connected_components(g, directed=False)
+    if ncomp != 1:
+        raise MeshError(f"{name}: the domain has {ncomp} disconnected pieces")
+    out = dataclasses.replace(tri, points=p, triangles=t)
+    if out.edges.shape[0] == 0:
+        b = uniq[counts == 1]
+        out.edges, out.edge_tags = b, np.ones(len(b), dtype=np.int32)
+        out.edge_names = out.edge_names or {"boundary": 1}
+    return out
+
+
+# ============================================================================ 2D generators
+def _tag_rectangle_edges(p: np.ndarray, edges: np.ndarray, length: float, width: float) -> np.ndarray:
+    mid = 0.5 * (p[edges[:, 0]] + p[edges[:, 1]])
+    tol = 1e-9 * max(length, width)
+    tags = np.zeros(len(edges), dtype=np.int32)
+    tags[np.abs(mid[:, 1]) < tol] = RECTANGLE_EDGES["y0"]
+    tags[np.abs(mid[:, 0] - length) < tol] = RECTANGLE_EDGES["x1"]
+    tags[np.abs(mid[:, 1] - width) < tol] = RECTANGLE_EDGES["y1"]
+    tags[np.abs(mid[:, 0]) < tol] = RECTANGLE_EDGES["x0"]
+    if np.any(tags == 0):
+        raise MeshError("rectangle: a boundary edge lies on no side of the rectangle")
+    return tags
+
+
+def rectangle_triangulation(length: float, width: float = 1.0, size: float = 0.1, kind: str = "structured",
+                            y_levels: Sequence[float] | None = None, x_levels: Sequence[float] | None = None,
+                            size_field: Callable[[float, float], float] | None = None,
+                            comm=None) -> Triangulation:
+    """Triangulation of the ribbon rectangle [0, length]×[0, width] (on rank 0).
+
+    Args:
+        length, width: the sides (the paper's ribbon: length ℓ, width 1).
+        size: target edge length.
+        kind: ``"structured"`` — a grid of ⌈length/size⌉×⌈width/size⌉ rectangles, each cut along
+            alternating diagonals (no preferred direction; identical on every platform), or
+            ``"gmsh"`` — an unstructured Delaunay mesh (frontal algorithm).
+        y_levels, x_levels: structured only — explicit grid lines (grading), overriding ``size``.
+        size_field: gmsh only — local target size as a function of (x, y) (grading).
+    """
+    comm = _comm(comm)
+    if length <= 0 or width <= 0 or size <= 0:
+        raise MeshError(f"rectangle: length, width and size must be positive (got {length}, {width}, {size})")
+    if comm.rank != 0:
+        return _empty()
+    if kind == "structured":
+        xs = np.asarray(x_levels if x_levels is not None else np.linspace(0, length, max(1, int(np.ceil(length / size - 1e-9))) + 1), dtype=float)
+        ys = np.asarray(y_levels if y_levels is not None else np.linspace(0, width, max(1, int(np.ceil(width / size - 1e-9))) + 1), dtype=float)
+        for name, lv, end in (("x_levels", xs, length), ("y_levels", ys, width)):
+            if lv.ndim != 1 or len(lv) < 2 or np.any(np.diff(lv) <= 0) or abs(lv[0]) > 1e-12 or abs(lv[-1] - end) > 1e-12 * end:
+                raise MeshError(f"rectangle: {name} must increase strictly from 0 to {end}")
+        nx, ny = len(xs) - 1, len(ys) - 1
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        p = np.column_stack([X.ravel(), Y.ravel()])
+        idx = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
+        a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+        I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        alt = ((I + J) % 2 == 0).ravel()
+        t1 = np.where(alt[:, None], np.column_stack([a, b, c]), np.column_stack([a, b, d]))
+        t2 = np.where(alt[:, None], np.column_stack([a, c, d]), np.column_stack([b, c, d]))
+        t = np.concatenate([t1, t2])
+    elif kind == "gmsh":
+        import gmsh
+
+        with _gmsh_session():
+            gmsh.model.add("rectangle")
+            gmsh.model.occ.addRectangle(0, 0, 0, length, width)
+            gmsh.model.occ.synchronize()
+            _gmsh_sizes(size, size_field)
+            gmsh.model.mesh.generate(2)
+            p, t = _gmsh_triangles()
+    else:
+        raise MeshError(f"rectangle: unknown kind {kind!r} (structured | gmsh)")
+    tri = check_triangulation(Triangulation(p, t), "rectangle")
+    tri.edge_tags = _tag_rectangle_edges(tri.points, tri.edges, length, width)
+    tri.edge_names = dict(RECTANGLE_EDGES)
+    return tri
+
+
+def disk_triangulation(radius: float = 1.0, size: float = 0.1,
+                       size_field: Callable[[float, float], float] | None = None, comm=None) -> Triangulation:
+    """Unstructured gmsh triangulation of the disk of the given radius centred at the origin (rank 0)."""
+    comm = _comm(comm)
+    if radius <= 0 or size <= 0:
+        raise MeshError(f"disk: radius and size must be positive (got {radius}, {size})")
+    if comm.rank != 0:
+        return _empty()
+    import gmsh
+
+    with _gmsh_session():
+        gmsh.model.add("disk")
+        gmsh.model.occ.addDisk(0, 0, 0, radius, radius)
+        gmsh.model.occ.synchronize()
+        _gmsh_sizes(size, size_field)
+        gmsh.model.mesh.generate(2)
+        p, t = _gmsh_triangles()
+    tri = check_triangulation(Triangulation(p, t), "disk")
+    tri.edge_tags = np.full(len(tri.edges), DISK_EDGES["rim"], dtype=np.int32)
+    tri.edge_names = dict(DISK_EDGES)
+    return tri
+
+
+def read_triangulation(path: str | Path, comm=None) -> Triangulation:
+    """Read a 2D triangle mesh of S from any file meshio understands (.msh, .xdmf, .vtu, ...).
+
+    Only the triangles are used; z coordinates must vanish (S lies in the (x₁, x₂) plane). Line
+    cells with a ``gmsh:physical`` (or any integer) cell data become edge tags.
+    """
+    comm = _comm(comm)
+    if comm.rank != 0:
+        return _empty()
+    import meshio
+
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"{path}: no such mesh file")
+    try:
+        m = meshio.read(path)
+    except Exception as exc:  # noqa: BLE001 - meshio raises many types
+        raise MeshError(f"{path}: meshio cannot read it ({exc})") from exc
+    tris = [c.data for c in m.cells if c.type == "triangle"]
+    if not tris:
+        raise MeshError(f"{path}: no triangle cells (found {[c.type for c in m.cells]}); S must be a triangle mesh")
+    pts = np.asarray(m.points, dtype=float)
+    if pts.shape[1] == 3:
+        if np.max(np.abs(pts[:, 2])) > 1e-12 * max(1.0, np.max(np.abs(pts[:, :2]))):
+            raise MeshError(f"{path}: the mesh is not flat (z ≠ 0); S must lie in the (x1, x2) plane")
+        pts = pts[:, :2]
+    t = np.concatenate(tris).astype(np.int64)
+    # drop vertices used by no triangle (e.g. gmsh geometry points) with a renumbering
+    used = np.unique(t)
+    if len(used) != len(pts):
+        new = -np.ones(len(pts), dtype=np.int64)
+        new[used] = np.arange(len(used))
+        pts, t = pts[used], new[t]
+    return check_triangulation(Triangulation(pts, t), str(path))
+
+
+def _gmsh_begin() -> bool:
+    """Initialise gmsh unless it already runs (a user's session); return True if we own it."""
+    import gmsh
+
+    if hasattr(gmsh, "isInitialized"):  # gmsh >= 4.9
+        owner = not gmsh.isInitialized()
+    else:  # gmsh 4.8: no query; ``initialize`` on a running gmsh is harmless, finalize it afterwards
+        owner = True
+    if owner:
+        gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    return owner
+
+
+class _gmsh_session:
+    """Initialise gmsh for one build and finalise it afterwards (unless it was already running)."""
+
+    def __enter__(self):
+        self.owner = _gmsh_begin()
+        return self
+
+    def __exit__(self, *exc):
+        import gmsh
+
+        gmsh.model.remove()
+        if self.owner:
+            gmsh.finalize()
+        return False
+
+
+def _gmsh_sizes(size: float, size_field) -> None:
+    import gmsh
+
+    gmsh.option.setNumber("Mesh.MeshSizeMax", size)
+    gmsh.option.setNumber("Mesh.MeshSizeMin", 0.0 if size_field else size)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)  # frontal-Delaunay: well-shaped triangles
+    if size_field is not None:
+        gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+        # gmsh 4.8 calls cb(dim, tag, x, y, z), later versions cb(dim, tag, x, y, z, lc)
+        gmsh.model.mesh.setSizeCallback(lambda dim, tag, x, y, z, *lc: float(min(size, size_field(x, y))))
+
+
+def _gmsh_triangles() -> tuple[np.ndarray, np.ndarray]:
+    import gmsh
+
+    tags, coords, _ = gmsh.model.mesh.getNodes()
+    coords = coords.reshape(-1, 3)
+    order = np.argsort(tags)
+    tags, coords = tags[order], coords[order]
+    etypes, _, enodes = gmsh.model.mesh.getElements(2)
+    t = np.concatenate([en for et, en in zip(etypes, enodes) if et == 2]).reshape(-1, 3)
+    t = np.searchsorted(tags, t)
+    used = np.unique(t)
+    new = -np.ones(len(tags), dtype=np.int64)
+    new[used] = np.arange(len(used))
+    return coords[used, :2].copy(), new[t]
+
+
+# ============================================================================ extrusion
+def _below_mid(z: np.ndarray, k: int) -> bool:
+    """Whether layer k (between levels k and k+1) lies below x3 = 0 (a layer straddling 0 does not)."""
+    return bool(0.5 * (z[k] + z[k + 1]) < -1e-9 * (abs(z[0]) + abs(z[-1])))
+
+
+def extrude(tri: Triangulation, levels: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Extrude a triangulation through the given x₃ levels into tetrahedra.
+
+    Each prism (triangle × layer) is split into three tetrahedra. For conformity the split of each
+    lateral quadrilateral must depend only on that quadrilateral: with the triangle's vertices
+    sorted by global index a < b < c, the diagonal always runs from the lower-index vertex on one
+    level to the higher-index vertex on the other. In layers below x₃ = 0 the roles of the two
+    levels are swapped, so that the mesh is the mirror image of the upper half (exact x₃ → −x₃
+    symmetry when the levels are symmetric and their number of layers even).
+
+    Returns:
+        (points (N·(L+1), 3), tets (3·M·L, 4), cell layer index 1..L (3·M·L,)).
+    """
+    z = np.asarray(levels, dtype=float)
+    n = tri.num_vertices
+    pts = np.concatenate([np.column_stack([tri.points, np.full(n, zk)]) for zk in z])
+    srt = np.sort(tri.triangles, axis=1)
+    a, b, c = srt[:, 0], srt[:, 1], srt[:, 2]
+    tets, layer = [], []
+    for k in range(len(z) - 1):
+        lo, hi = k * n, (k + 1) * n
+        if _below_mid(z, k):
+            lo, hi = hi, lo  # mirrored split below the mid-plane
+        A, B, C, A2, B2, C2 = a + lo, b + lo, c + lo, a + hi, b + hi, c + hi
+        tets += [np.column_stack([A, B, C, C2]), np.column_stack([A, B, B2, C2]), np.column_stack([A, A2, B2, C2])]
+        layer += [np.full(3 * len(a), k + 1, dtype=np.int32)]
+    t = np.concatenate([np.concatenate(tets[3 * k:3 * k + 3]) for k in range(len(z) - 1)])
+    return pts, t, np.concatenate(layer)
+
+
+def thickness_levels(layers: int, h: float = 1.0, levels: Sequence[float] | None = None) -> np.ndarray:
+    """x₃ levels of a slab: ``layers`` uniform layers on [−h, h], or the given levels (scaled by h)."""
+    if levels is not None:
+        z = np.asarray(levels, dtype=float)
+        if z.ndim != 1 or len(z) < 2 or np.any(np.diff(z) <= 0) or abs(z[0] + 1) > 1e-12 or abs(z[-1] - 1) > 1e-12:
+            raise MeshError("slab: levels must increase strictly from -1 to 1 (they are scaled by h)")
+        return h * z
+    if int(layers) != layers or layers < 1:
+        raise MeshError(f"slab: layers must be a positive integer (got {layers})")
+    return np.linspace(-h, h, int(layers) + 1)
+
+
+def slab_arrays(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Sequence[float] | None = None):
+    """Tetrahedra and tagged boundary/mid-surface triangles of the extruded slab (numpy, rank 0).
+
+    Returns:
+        dict with ``points``, ``tets``, ``cell_tags`` (layer), ``facets`` (K, 3), ``facet_tags`` (K,),
+        ``names`` (tag name → value).
+    """
+    if h <= 0:
+        raise MeshError(f"slab: the half-thickness h must be positive (got {h})")
+    z = thickness_levels(layers, h, levels)
+    L = len(z) - 1
+    n = tri.num_vertices
+    pts, tets, layer = extrude(tri, z)
+    facets, ftags = [], []
+    t = tri.triangles
+    facets += [t + 0 * n, t + L * n]
+    ftags += [np.full(len(t), TAGS["bottom"]), np.full(len(t), TAGS["top"])]
+    names = dict(TAGS)
+    mid = np.argwhere(np.abs(z) <= 1e-12 * h).ravel()
+    if len(mid) == 1:
+        facets.append(t + int(mid[0]) * n)
+        ftags.append(np.full(len(t), TAGS["mid"]))
+    else:
+        names.pop("mid")
+    # lateral faces: each boundary edge × layer = a quad cut by the same diagonal rule as extrude()
+    e = np.sort(tri.edges, axis=1)
+    for k in range(L):
+        lo, hi = k * n, (k + 1) * n
+        if _below_mid(z, k):
+            lo, hi = hi, lo
+        i, j = e[:, 0], e[:, 1]
+        facets += [np.column_stack([i + lo, j + lo, j + hi]), np.column_stack([i + lo, i + hi, j + hi])]
+        sub = 10 + np.asarray(tri.edge_tags, dtype=np.int32)
+        ftags += [sub, sub]
+    for nm, v in tri.edge_names.items():
+        names[f"lateral_{nm}"] = 10 + int(v)
+    return {"points": pts, "tets": tets, "cell_tags": layer, "facets": np.concatenate(facets),
+            "facet_tags": np.concatenate(ftags).astype(np.int32), "names": names, "levels": z}
+
+
+# ============================================================================ to dolfinx
+@dataclasses.dataclass
+class MeshData:
+    """A distributed dolfinx mesh with its tags.
+
+    Attributes:
+        mesh: the dolfinx mesh.
+        cell_tags, facet_tags: dolfinx MeshTags.
+        names: tag name → integer value (``facet_tags.find(names["top"])``).
+        h: the half-thickness the x₃ coordinates were built with (1 for a scaled slab; None in 2D).
+        levels: the x₃ levels (3D).
+        tri: the 2D triangulation of S (rank 0 only; empty elsewhere).
+    """
+
+    mesh: object
+    cell_tags: object
+    facet_tags: object
+    names: dict
+    h: float | None = None
+    levels: np.ndarray | None = None
+    tri: Triangulation | None = None
+
+    def facets(self, name: str) -> np.ndarray:
+        """Local indices of the facets tagged ``name``; ``lateral`` = every ``lateral_*`` part."""
+        if name == "lateral":
+            vals = [v for k, v in self.names.items() if k.startswith("lateral_")]
+            return np.unique(np.concatenate([self.facet_tags.find(v) for v in vals])) if vals else np.zeros(0, np.int32)
+        if name not in self.names:
+            raise KeyError(f"no facet tag {name!r}; available: {sorted(self.names)}")
+        return self.facet_tags.find(self.names[name])
+
+
+def _to_dolfinx(comm, pts, cells, cell_tags, facets, facet_tags, gdim: int):
+    """Put arrays into a gmsh discrete model on rank 0 and distribute with compat.gmsh_model_to_mesh."""
+    import gmsh
+
+    from solver import compat
+
+    tdim = cells.shape[1] - 1
+    owner = False
+    if comm.rank == 0:
+        owner = _gmsh_begin()
+        gmsh.model.add("nemablend-discrete")
+        P = np.zeros((len(pts), 3))
+        P[:, : pts.shape[1]] = pts
+        node_tags = np.arange(1, len(P) + 1)
+        cell_type, facet_type = (4, 2) if tdim == 3 else (2, 1)  # gmsh: tet / triangle / line
+        vol = gmsh.model.addDiscreteEntity(tdim)
+        gmsh.model.mesh.addNodes(tdim, vol, node_tags, P.ravel())
+        etag = 1
+        for val in np.unique(cell_tags):
+            ent = vol if val == np.unique(cell_tags)[0] else gmsh.model.addDiscreteEntity(tdim)
+            sel = cells[cell_tags == val]
+            gmsh.model.mesh.addElementsByType(ent, cell_type, np.arange(etag, etag + len(sel)), (sel + 1).ravel())
+            etag += len(sel)
+            gmsh.model.addPhysicalGroup(tdim, [ent], int(val))
+        for val in np.unique(facet_tags):
+            ent = gmsh.model.addDiscreteEntity(tdim - 1)
+            sel = facets[facet_tags == val]
+            gmsh.model.mesh.addElementsByType(ent, facet_type, np.arange(etag, etag + len(sel)), (sel + 1).ravel())
+            etag += len(sel)
+            gmsh.model.addPhysicalGroup(tdim - 1, [ent], int(val))
+    try:
+        msh, ct, ft = compat.gmsh_model_to_mesh(gmsh.model if comm.rank == 0 else None, comm, rank=0, gdim=gdim)
+    finally:
+        if comm.rank == 0:
+            gmsh.model.remove()
+            if owner:
+                gmsh.finalize()
+    return msh, ct, ft
+
+
+def mesh_2d(tri: Triangulation, comm=None, gdim: int = 2) -> MeshData:
+    """The 2D dolfinx triangle mesh of S (built on rank 0, distributed), edges tagged as in ``tri``."""
+    comm = _comm(comm)
+    if comm.rank == 0:
+        tri = check_triangulation(tri)
+        e, et = np.asarray(tri.edges, dtype=np.int64), np.asarray(tri.edge_tags, dtype=np.int32)
+        args = (tri.points, tri.triangles, np.ones(tri.num_triangles, dtype=np.int32), e, et)
+        names = dict(tri.edge_names)
+    else:
+        args = (np.zeros((0, 2)), np.zeros((0, 3), np.int64), np.zeros(0, np.int32), np.zeros((0, 2), np.int64), np.zeros(0, np.int32))
+        names = None
+    names = comm.bcast(names, root=0)
+    msh, ct, ft = _to_dolfinx(comm, *args, gdim=gdim)
+    return MeshData(msh, ct, ft, names, None, None, tri if comm.rank == 0 else _empty())
+
+
+def slab_3d(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Sequence[float] | None = None,
+            comm=None) -> MeshData:
+    """The slab S×[−h, h] as a distributed tetrahedral mesh (built on rank 0).
+
+    Args:
+        tri: the triangulation of S (rank 0; see :func:`rectangle_triangulation` & co).
+        layers: number of layers through the thickness (even: exactly mirror-symmetric, has ``mid``).
+        h: half-thickness of the mesh coordinates; the default 1 is the scaled slab ζ = x₃/h used by
+            ``solver.slab3d`` (which keeps the physical h a ``fem.Constant``).
+        levels: optional x₃/h levels in [−1, 1] (grading through the thickness), overriding ``layers``.
+    """
+    comm = _comm(comm)
+    if h <= 0:
+        raise MeshError(f"slab: the half-thickness h must be positive (got {h})")
+    thickness_levels(layers, h, levels)  # validate on every rank (same error everywhere)
+    if comm.rank == 0:
+        tri = check_triangulation(tri)
+        a = slab_arrays(tri, layers, h, levels)
+        args = (a["points"], a["tets"], a["cell_tags"], a["facets"], a["facet_tags"])
+        meta = (a["names"], a["levels"])
+    else:
+        args = (np.zeros((0, 3)), np.zeros((0, 4), np.int64), np.zeros(0, np.int32), np.zeros((0, 3), np.int64), np.zeros(0, np.int32))
+        meta = None
+    names, z = comm.bcast(meta, root=0)
+    msh, ct, ft = _to_dolfinx(comm, *args, gdim=3)
+    return MeshData(msh, ct, ft, names, h, z, tri if comm.rank == 0 else _empty())
+
+
+# ============================================================================ conveniences
+def rectangle_2d(length: float, width: float = 1.0, size: float = 0.1, kind: str = "structured", comm=None,
+                 **kw) -> MeshData:
+    """2D triangle mesh of [0, length]×[0, width]; edge tags :data:`RECTANGLE_EDGES`."""
+    return mesh_2d(rectangle_triangulation(length, width, size, kind, comm=comm, **kw), comm)
+
+
+def disk_2d(radius: float = 1.0, size: float = 0.1, comm=None, **kw) -> MeshData:
+    """2D triangle mesh of the disk of the given radius; edge tag ``rim``."""
+    return mesh_2d(disk_triangulation(radius, size, comm=comm, **kw), comm)
+
+
+def ribbon_slab(length: float, width: float = 1.0, size: float = 0.1, layers: int = 2, h: float = 1.0,
+                kind: str = "structured", comm=None, **kw) -> MeshData:
+    """The extruded ribbon [0, length]×[0, width]×[−h, h] (h = 1: scaled thickness coordinate)."""
+    return slab_3d(rectangle_triangulation(length, width, size, kind, comm=comm, **kw), layers, h, comm=comm)
+
+
+def disk_slab(radius: float = 1.0, size: float = 0.1, layers: int = 2, h: float = 1.0, comm=None, **kw) -> MeshData:
+    """The extruded disk of the given radius (h = 1: scaled thickness coordinate)."""
+    return slab_3d(disk_triangulation(radius, size, comm=comm, **kw), layers, h, comm=comm)
