@@ -193,3 +193,38 @@ def versions() -> dict[str, str]:
         "PETSc": ".".join(str(v) for v in PETSc.Sys.getVersion()),
         "mpi4py": mpi4py.__version__,
     }
+
+
+def eval_points(u: dolfinx.fem.Function, points) -> "np.ndarray":
+    """Evaluate ``u`` at physical points (M×3) found in this rank's cells; NaN rows elsewhere.
+
+    dolfinx 0.5 has ``BoundingBoxTree(msh, tdim)`` and ``compute_collisions(tree, x)``; 0.6+ has
+    ``bb_tree`` and ``compute_collisions_points``. Reduce over ranks yourself (e.g. keep the
+    non-NaN rows of a gather): a point on a partition boundary is found by several ranks.
+    """
+    import numpy as np
+    import dolfinx.geometry as geo
+
+    msh = u.function_space.mesh
+    tdim = msh.topology.dim
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    if hasattr(geo, "bb_tree"):
+        tree = geo.bb_tree(msh, tdim)
+        cand = geo.compute_collisions_points(tree, pts)
+    else:
+        tree = geo.BoundingBoxTree(msh, tdim)
+        cand = geo.compute_collisions(tree, pts)
+    cells = geo.compute_colliding_cells(msh, cand, pts)
+    bs = int(np.prod(u.ufl_shape)) if u.ufl_shape else 1
+    out = np.full((len(pts), bs), np.nan)
+    n_local = msh.topology.index_map(tdim).size_local
+    idx, cc = [], []
+    for i in range(len(pts)):
+        c = cells.links(i)
+        c = c[c < n_local] if len(c) else c  # owned cells only: ghosts are evaluated by their owner
+        if len(c):
+            idx.append(i)
+            cc.append(c[0])
+    if idx:
+        out[idx] = u.eval(pts[idx], np.asarray(cc, dtype=np.int32)).reshape(len(idx), bs)
+    return out
