@@ -20,6 +20,7 @@ cross(u, v) 3-vector cross product                        ``ufl.cross`` / ``u.cr
 perp(m)     ``e3 x m`` for a 2-vector                     idem
 pad3(m)     2-vector -> 3-vector with zero third entry    idem
 dim(v)      length of the last axis                       idem
+mdim(A)     size of a square matrix                       idem
 identity(d) identity (broadcastable)                      ``ufl.Identity`` / ``sympy.eye``
 =========== ============================================ ==========================================
 
@@ -101,6 +102,7 @@ numpy_ops = SimpleNamespace(
     perp=_np_perp,
     pad3=_np_pad3,
     dim=lambda v: np.shape(v)[-1],
+    mdim=lambda A: np.shape(A)[-1],
     identity=lambda d: np.eye(d),
 )
 
@@ -131,6 +133,7 @@ def _ufl_ops():
         perp=lambda m: ufl.as_vector([-m[1], m[0]]),
         pad3=pad3,
         dim=lambda v: ufl.shape(v)[-1],
+        mdim=lambda A: ufl.shape(A)[-1],
         identity=ufl.Identity,
     )
 
@@ -164,6 +167,7 @@ def _sympy_ops():
         perp=lambda m: sp.Matrix([-as_col(m)[1], as_col(m)[0]]),
         pad3=pad3,
         dim=lambda v: as_col(v).shape[0],
+        mdim=lambda A: sp.Matrix(A).shape[1],
         identity=sp.eye,
     )
 
@@ -181,7 +185,7 @@ def ops_for(*args: Any) -> SimpleNamespace:
 
     Returns:
         A namespace with ``tr, det, inv, dot, matmul, inner, outer, transpose, sqrt, cross,
-        perp, pad3, dim, identity`` (and ``name``).
+        perp, pad3, dim, mdim, identity`` (and ``name``).
     """
     if any(is_ufl(a) for a in args):
         if "ufl" not in _CACHE:

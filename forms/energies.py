@@ -132,12 +132,13 @@ def bulk_energy_density(Cf: Any, m: Any, s0: Any, s: Any) -> Any:
     (eq. n), and ``det F = 1`` is *not* used (it is a constraint of the 3D problem).
 
     Args:
-        Cf: 3x3 right Cauchy-Green tensor (UFL, numpy ``(..., 3, 3)`` or sympy).
-        m: imprinted director, a 3-vector or a planar 2-vector (padded with a zero).
+        Cf: 3x3 right Cauchy-Green tensor (UFL, numpy ``(..., 3, 3)`` or sympy); a 2x2 tensor
+            gives the same formula in 2D (used by eq. pre_f_s).
+        m: imprinted director, a 3-vector or a planar 2-vector (padded with a zero for 3x3 Cf).
         s0, s: nematic order parameters at cross-linking and now.
     """
     ops = ops_for(Cf, m, s0, s)
-    m3 = ops.pad3(m)
+    m3 = ops.pad3(m) if ops.mdim(Cf) == 3 else m
     Cm = ops.dot(Cf, m3)
     mCm = ops.inner(m3, Cm)
     return ops.tr(Cf) + s0 / (s + 1) * mCm - s / (s + 1) * ops.inner(Cm, Cm) / mCm
