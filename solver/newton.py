@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 import dolfinx
 import dolfinx.fem
@@ -97,7 +97,11 @@ class InertiaNewton:
 
     Args:
         energy: the energy E(u) as a UFL form (one source of truth: residual and Hessian are its
-            Gateaux derivatives, taken here with ``ufl.derivative``).
+            Gateaux derivatives, taken here with ``ufl.derivative``), or a sequence of forms whose
+            sum is E, each compiled as its own kernel. Use parts when terms need different
+            quadrature rules: FFCx (measured on 0.5.2 and 0.9.0) miscompiles the derivative of a cell
+            integral that combines a 1-point (degree-1) rule with another rule — residual off by
+            percents while the energy is right (see docs/solver3d.md).
         u: the unknown; its values are the initial guess and, on return, the solution.
         bcs: Dirichlet conditions; ``u`` is set to their values before iterating, and increments
             vanish on them.
@@ -107,7 +111,7 @@ class InertiaNewton:
         form_compiler_options: passed to FFCx (set quadrature degrees in the measures instead).
     """
 
-    def __init__(self, energy: ufl.Form, u: dolfinx.fem.Function, bcs: list | None = None,
+    def __init__(self, energy: ufl.Form | Sequence[ufl.Form], u: dolfinx.fem.Function, bcs: list | None = None,
                  shift_form: ufl.Form | None = None, options: NewtonOptions | None = None,
                  form_compiler_options: dict | None = None) -> None:
         self.u = u
@@ -117,14 +121,16 @@ class InertiaNewton:
         self.comm = V.mesh.comm
         v = ufl.TestFunction(V)
         du = ufl.TrialFunction(V)
-        residual = ufl.derivative(energy, u, v)
-        jacobian = ufl.derivative(residual, u, du)
+        parts = list(energy) if isinstance(energy, (list, tuple)) else [energy]
+        residuals = [ufl.derivative(e, u, v) for e in parts]
+        jacobians = [ufl.derivative(r, u, du) for r in residuals]
         if shift_form is None:
             shift_form = ufl.inner(du, v) * ufl.dx(domain=V.mesh, metadata={"quadrature_degree": 2 * _degree(V)})
         t0 = time.perf_counter()
-        self.E = compat.form(energy, form_compiler_options)
-        self.R = compat.form(residual, form_compiler_options)
-        self.J = compat.form(jacobian, form_compiler_options)
+        self.E_parts = [compat.form(e, form_compiler_options) for e in parts]
+        self.R_parts = [compat.form(r, form_compiler_options) for r in residuals]
+        self.J_parts = [compat.form(j, form_compiler_options) for j in jacobians]
+        self.E, self.R, self.J = self.E_parts[0], self.R_parts[0], self.J_parts[0]
         self.Mform = compat.form(shift_form, form_compiler_options)
         self.compile_time = time.perf_counter() - t0
 
@@ -149,19 +155,25 @@ class InertiaNewton:
     # ------------------------------------------------------------------ assembly
     def energy(self) -> float:
         """E(u) at the current u, summed over ranks."""
-        return assemble_scalar(self.E, self.comm)
+        return sum(assemble_scalar(e, self.comm) for e in self.E_parts)
 
     def _residual(self) -> float:
         with self.b.localForm() as loc:
             loc.set(0.0)
-        dolfinx.fem.petsc.assemble_vector(self.b, self.R)
+        for r in self.R_parts:  # assemble_vector adds into b
+            dolfinx.fem.petsc.assemble_vector(self.b, r)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         compat.set_bc(self.b, self.bcs, x0=self.x, scale=-1.0)  # zero on bc rows (u satisfies the bcs)
         return self.b.norm()
 
     def _hessian(self) -> None:
         self.A.zeroEntries()
-        dolfinx.fem.petsc.assemble_matrix(self.A, self.J, bcs=self.bcs)
+        last = len(self.J_parts) - 1
+        for k, j in enumerate(self.J_parts):  # same spaces: same sparsity
+            # bc diagonal 1 from the last part only: right whether dolfinx inserts or adds it
+            dolfinx.fem.petsc.assemble_matrix(self.A, j, bcs=self.bcs, diagonal=1.0 if k == last else 0.0)
+            if k < last:
+                self.A.assemble(PETSc.Mat.AssemblyType.FLUSH)
         self.A.assemble()
 
     def _factor(self) -> tuple[bool, int, int]:
