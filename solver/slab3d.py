@@ -1,0 +1,616 @@
+"""The 3D thin-slab problem: a nematic-network slab S×[−h, h] with det F = 1, minimised and certified.
+
+Formulation (``docs/solver3d.md``; forms in ``forms/slab.py``):
+
+* unknown: the displacement u ∈ P2³ on the scaled slab mesh (ζ = x₃/h ∈ [−1, 1], ``meshes.slab_3d``);
+  h, s₀, s, κ are ``fem.Constant``s and the multiplier λ a DG0 Function, so nothing recompiles in a
+  continuation;
+* energy E[u] = ∫ F(C) dV with the neo-classical density, quadrature degree ``quadrature`` (explicit);
+* incompressibility, default **augmented Lagrangian** (``incompressibility="al"``): the inner problem
+  min_u E[u] + ∫ −λ(J−1) + ½κ(J−1)² dV (constraint terms at the cell centroids, the DG0 points) is a
+  pure minimisation solved by ``solver.newton.InertiaNewton`` (0 negative pivots expected); the
+  outer update λ ← λ − κ(J−1) at the centroids drives max|J−1| at the centroids below ``al_tol``
+  (linear convergence with factor ≈ μ/κ). ``"penalty"``: the quasi-incompressible baseline (no
+  λ updates, error O(1/κ));
+* rigid motions: a **3-2-1 point support** on the mid-surface — P₁ (the vertex of S nearest its
+  centroid) fixes u, P₂ (nearest P₁ + d e₁) fixes u₂, u₃, P₃ (nearest P₁ + d e₂) fixes u₃. Six
+  scalar conditions, statically determinate: a free body in equilibrium has zero reactions, so the
+  support does not stress the sheet (checked: the reactions are at residual level);
+* symmetry breaking: the flat state is an exact equilibrium (x₃ → −x₃ symmetry of the mirrored
+  mesh); the start adds u₃ = ε·w(x₁, x₂) with w a dome −|x−x_c|²/(2R_g) plus 10 % of a seeded
+  (``seed``) cosine series, normalised to max|w| = width — a function of the coordinates only, so
+  serial and parallel runs start identically. If a converged continuation step is not certified
+  stable, the same perturbation is added again and the step re-solved (Newton's own random-vector
+  saddle escape is switched off: it is not rank-count independent);
+* starts: ``flat`` (perturbed reference, continuation in s from s₀), ``sphere`` (the analytic
+  free-thickness sphere zone lifted through the thickness, at the target s), ``lift`` (any
+  mid-surface map y(x₁, x₂) and normal ν, e.g. a 2D solution: f = y + hζ t ν with t the
+  free-body thickness stretch); each start is moved rigidly to satisfy the point supports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import dolfinx
+import dolfinx.fem
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from forms import slab as slabforms
+from forms.energies import free_thickness_stretches, rho
+from solver import compat
+from solver.mpiutils import Timer, allmax, allmin, assemble_scalar, print0
+from solver.newton import InertiaNewton, NewtonError, NewtonOptions, NewtonResult
+
+
+class SlabError(ValueError):
+    """Bad input for the slab problem (the message names the parameter)."""
+
+
+@dataclasses.dataclass
+class SlabOptions:
+    """Parameters of a slab solve (defaults: the measured trade-offs of benchmarks/bench_slab3d.py)."""
+
+    s0: float = 0.5
+    s: float = 1.0
+    h: float = 0.01
+    degree: int = 2  #: Lagrange degree of u
+    quadrature: int = 2  #: quadrature degree of the energy density (UFL's estimate is far higher)
+    incompressibility: str = "al"  #: "al" (exact, default) or "penalty" (quasi-incompressible)
+    kappa: float = 100.0  #: AL/penalty parameter (units of the energy density)
+    al_tol: float = 1e-10  #: max |J − 1| at the centroids
+    al_max_outer: int = 40
+    perturbation: float = 1e-2  #: ε of the symmetry-breaking start (0: none)
+    seed: int = 1
+    support_offset: float = 0.25  #: d of the 3-2-1 support, as a fraction of the extent of S
+    newton_max_it: int = 300
+    newton_atol: float = 1e-10  #: absolute residual tolerance, scaled by h·|S| (energy scale)
+    verbose: bool = True
+    prefix: str = "slab3d_"
+
+    def validate(self) -> None:
+        if not self.s0 > -1:
+            raise SlabError(f"s0 must exceed -1 (got {self.s0}): L_m = a0(I + s0 m⊗m) must be positive definite")
+        if not self.s > -1:
+            raise SlabError(f"s must exceed -1 (got {self.s}): L_n = a(I + s n⊗n) must be positive definite")
+        if not self.h > 0:
+            raise SlabError(f"the half-thickness h must be positive (got {self.h})")
+        if self.degree < 2:
+            raise SlabError("u needs degree >= 2 (P1 tetrahedra lock under det F = 1)")
+        if self.incompressibility not in ("al", "penalty"):
+            raise SlabError(f"incompressibility must be 'al' or 'penalty' (got {self.incompressibility!r})")
+        if not self.kappa > 0:
+            raise SlabError(f"kappa must be positive (got {self.kappa})")
+
+
+def director_expression(director: Any, x: Any) -> Any:
+    """The imprinted director as a UFL 3-vector.
+
+    ``director``: ``"ribbon"`` (the sphere ribbon's m(y)), a float angle θ (uniform m = (cos θ, sin θ, 0)),
+    a 2- or 3-sequence (uniform), or a UFL expression / callable of the SpatialCoordinate.
+    """
+    if isinstance(director, str):
+        if director == "ribbon":
+            return slabforms.ribbon_director_ufl(x)
+        raise SlabError(f"unknown director {director!r} (use 'ribbon', an angle, a vector or a UFL expression)")
+    if isinstance(director, (int, float)):
+        return ufl.as_vector([float(np.cos(director)), float(np.sin(director)), 0.0])
+    if isinstance(director, (list, tuple, np.ndarray)):
+        v = np.asarray(director, dtype=float).ravel()
+        if v.size not in (2, 3) or abs(np.linalg.norm(v) - 1) > 1e-10:
+            raise SlabError(f"a uniform director must be a unit 2- or 3-vector (got {v.tolist()}, |m| = {np.linalg.norm(v):.6g})")
+        if v.size == 3 and abs(v[2]) > 1e-12:
+            raise SlabError("the director must lie in the plane of S (m·e3 = 0)")
+        return ufl.as_vector([float(v[0]), float(v[1]), 0.0])
+    if callable(director) and not hasattr(director, "ufl_shape"):
+        director = director(x)
+    return slabforms.pad_director(director)
+
+
+class SlabProblem:
+    """The slab over a mesh from ``meshes.slab_3d`` (scaled thickness coordinate, h = 1).
+
+    Args:
+        md: ``meshes.MeshData`` of the slab (``md.h`` must be 1: the physical h is ``opts.h``).
+        director: see :func:`director_expression`.
+        opts: :class:`SlabOptions`.
+    """
+
+    def __init__(self, md, director: Any = "ribbon", opts: SlabOptions | None = None) -> None:
+        self.opts = o = opts or SlabOptions()
+        o.validate()
+        self.timer = Timer()
+        self.md = md
+        msh = self.msh = md.mesh
+        self.comm = msh.comm
+        if md.h is None or abs(md.h - 1.0) > 1e-14:
+            raise SlabError("the slab mesh must be built in the scaled coordinate (meshes.slab_3d(..., h=1)); "
+                            "the physical half-thickness is SlabOptions.h")
+        with self.timer("compile"):
+            self._setup(director)
+
+    # ------------------------------------------------------------------ set-up
+    def _setup(self, director: Any) -> None:
+        o, msh = self.opts, self.msh
+        self.V = compat.function_space(msh, "Lagrange", o.degree, (3,))
+        self.Q = compat.function_space(msh, "DG", 0)
+        self.u = dolfinx.fem.Function(self.V, name="displacement")
+        self.lam = dolfinx.fem.Function(self.Q, name="multiplier")
+        self.Jc = dolfinx.fem.Function(self.Q, name="J_centroid")
+        c = lambda v: dolfinx.fem.Constant(msh, np.float64(v))  # noqa: E731
+        self.s0, self.s, self.h, self.kappa = c(o.s0), c(o.s), c(o.h), c(o.kappa)
+        x = ufl.SpatialCoordinate(msh)
+        self.m = director_expression(director, x)
+        self._check_director()
+        F = slabforms.deformation_gradient(self.u, self.h)
+        self.F = F
+        J = slabforms.jacobian(F)
+        self.J = J
+        W = slabforms.slab_energy_density(F, self.m, self.s0, self.s)
+        self.W = W
+        dxq = ufl.dx(domain=msh, metadata={"quadrature_degree": o.quadrature})
+        dx1 = ufl.dx(domain=msh, metadata={"quadrature_degree": 1})  # centroid = DG0 point
+        self.dxq, self.dx1 = dxq, dx1
+        self.energy_form = W * self.h * dxq
+        if o.incompressibility == "al":
+            cons = slabforms.al_terms(J, self.lam, self.kappa) * self.h * dx1
+        else:
+            cons = slabforms.penalty_term(J, self.kappa) * self.h * dx1
+        self.total_form = self.energy_form + cons
+        # separate kernels: FFCx miscompiles a cell integral mixing the 1-point rule with another
+        self.energy_parts = [self.energy_form, cons]
+        self.E = compat.form(self.energy_form)
+        self.vol = assemble_scalar(compat.form(self.h * dolfinx.fem.Constant(msh, np.float64(1.0)) * dx1), self.comm)
+        self.area = self.vol / (2 * o.h)
+        self._J_expr = compat.expression(J, self.Q)
+        self._Jsq = compat.form((J - 1) ** 2 * self.h * dxq)
+        self.bcs, self.support_points = self._point_supports()
+        opts = NewtonOptions(prefix=o.prefix, verbose=o.verbose, max_it=o.newton_max_it,
+                             atol=o.newton_atol * o.h * self.area,
+                             escape_saddles=False)
+        self.newton = InertiaNewton(self.energy_parts, self.u, self.bcs, options=opts)
+        self.lam.x.array[:] = 2.0  # the pressure of the stress-free reference at s = s0 (∂W/∂F = 2I)
+        self.history: list[dict] = []
+        self.al_iterations = 0
+
+    def _check_director(self) -> None:
+        """|m| = 1 and m·e3 = 0 at the P1 nodes (clear error otherwise)."""
+        P1 = compat.function_space(self.msh, "Lagrange", 1, (3,))
+        mm = dolfinx.fem.Function(P1)
+        compat.interpolate(mm, self.m)
+        a = mm.x.array.reshape(-1, 3)
+        dev = allmax(float(np.max(np.abs(np.linalg.norm(a, axis=1) - 1))) if len(a) else 0.0, self.comm)
+        out = allmax(float(np.max(np.abs(a[:, 2]))) if len(a) else 0.0, self.comm)
+        if not np.isfinite(dev) or dev > 1e-8:
+            raise SlabError(f"the director is not a unit vector: max ||m| - 1| = {dev:.3e} at the nodes")
+        if out > 1e-12:
+            raise SlabError(f"the director must be planar (m·e3 = 0); max |m3| = {out:.3e}")
+
+    # ------------------------------------------------------------------ supports
+    def _nearest_dof_point(self, target: np.ndarray) -> np.ndarray:
+        """Coordinates of the P-degree node nearest to ``target`` (global, identical on all ranks)."""
+        X = self.V.tabulate_dof_coordinates()
+        n = self.V.dofmap.index_map.size_local
+        X = X[:n]
+        if len(X):
+            d = np.linalg.norm(X - target, axis=1)
+            i = int(np.argmin(d))
+            best = (float(d[i]), self.comm.rank)
+            pt = X[i]
+        else:
+            best, pt = (np.inf, self.comm.rank), np.zeros(3)
+        allb = self.comm.allgather(best)
+        owner = min(allb)[1]
+        return self.comm.bcast(pt if self.comm.rank == owner else None, root=owner)
+
+    def _point_supports(self):
+        o = self.opts
+        if self.comm.rank == 0:
+            p = self.md.tri.points
+            lo, hi = p.min(axis=0), p.max(axis=0)
+            cen = p.mean(axis=0)
+        else:
+            lo = hi = cen = None
+        lo, hi, cen = self.comm.bcast((lo, hi, cen), root=0)
+        ext = hi - lo
+        P1 = self._nearest_dof_point(np.array([cen[0], cen[1], 0.0]))
+        P2 = self._nearest_dof_point(np.array([P1[0] + o.support_offset * ext[0], P1[1], 0.0]))
+        P3 = self._nearest_dof_point(np.array([P1[0], P1[1] + o.support_offset * ext[1], 0.0]))
+        a, b = P2[:2] - P1[:2], P3[:2] - P1[:2]
+        if abs(a[0] * b[1] - a[1] * b[0]) < 1e-6 * np.dot(ext, ext) or abs(a[0]) < 1e-9:
+            raise SlabError("the 3-2-1 support points are collinear; use another support_offset")
+        bcs = []
+        for P, comps in ((P1, (0, 1, 2)), (P2, (1, 2)), (P3, (2,))):
+            for i in comps:
+                Vi, _ = compat.collapse(self.V.sub(i))
+                dofs = dolfinx.fem.locate_dofs_geometrical(
+                    (self.V.sub(i), Vi), lambda x, P=P: np.linalg.norm(x.T - P, axis=1) < 1e-10)
+                n = self.comm.allreduce(len(dofs[0]) if isinstance(dofs, (list, tuple)) else len(dofs))
+                if n < 1:
+                    raise SlabError(f"support point {P.tolist()} has no dof")
+                zero = dolfinx.fem.Function(Vi)
+                bcs.append(dolfinx.fem.dirichletbc(zero, dofs, self.V.sub(i)))
+        return bcs, np.array([P1, P2, P3])
+
+    # ------------------------------------------------------------------ starts
+    def perturbation_field(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The documented seeded perturbation w as a callable for ``Function.interpolate``."""
+        o = self.opts
+        if self.comm.rank == 0:
+            p = self.md.tri.points
+            lo, hi, cen = p.min(axis=0), p.max(axis=0), p.mean(axis=0)
+        else:
+            lo = hi = cen = None
+        lo, hi, cen = self.comm.bcast((lo, hi, cen), root=0)
+        ext = hi - lo
+        rng = np.random.default_rng(o.seed)
+        coef = rng.standard_normal((4, 4))
+        Rg = 2.0 * max(ext)
+
+        def w(x):
+            X, Y = (x[0] - lo[0]) / ext[0], (x[1] - lo[1]) / ext[1]
+            dome = -((x[0] - cen[0]) ** 2 + (x[1] - cen[1]) ** 2) / (2 * Rg)
+            series = sum(coef[i, j] * np.cos(np.pi * i * X) * np.cos(np.pi * j * Y) for i in range(4) for j in range(4))
+            dome_max = (0.25 * (ext[0] ** 2 + ext[1] ** 2)) / (2 * Rg)
+            val = dome / dome_max + 0.1 * series / np.abs(coef).sum()
+            return np.vstack([0 * X, 0 * X, o.perturbation * min(ext) * val])
+
+        return w
+
+    def perturb(self) -> None:
+        """Add ε·w to u (then rigidly re-satisfy the supports; w vanishes nowhere in particular)."""
+        if self.opts.perturbation == 0:
+            return
+        V = self.V
+        du = dolfinx.fem.Function(V)
+        du.interpolate(self.perturbation_field())
+        self.u.x.array[:] += du.x.array
+        self.u.x.scatter_forward()
+        self._rigid_normalise()
+
+    def start_flat(self) -> None:
+        """u = ε·w at s = s₀ (the reference is the exact equilibrium there, with λ = 2)."""
+        self.u.x.array[:] = 0.0
+        self.s.value = self.opts.s0
+        self.lam.x.array[:] = 2.0
+        self.perturb()
+
+    def start_lift(self, midsurface: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                   normal: Callable[[np.ndarray, np.ndarray], np.ndarray], thickness_stretch: float | None = None,
+                   s: float | None = None) -> None:
+        """u from a mid-surface map: f(x, y, x₃) = y(x, y) + x₃·t·ν(x, y) (Kirchhoff–Love-like lift).
+
+        Args:
+            midsurface: (x, y) arrays → (N, 3) deformed mid-surface points.
+            normal: (x, y) → (N, 3) unit normals.
+            thickness_stretch: t (default: the free-body value ρ^(−1/6) at s).
+            s: the actuation at which the lift is meant (default opts.s); sets ``self.s``.
+        """
+        s = self.opts.s if s is None else s
+        self.s.value = s
+        t = free_thickness_stretches(self.opts.s0, s)[2] if thickness_stretch is None else thickness_stretch
+        h = float(self.h.value)
+
+        def f(x):
+            Y = np.asarray(midsurface(x[0], x[1]))
+            nu = np.asarray(normal(x[0], x[1]))
+            pos = Y + (h * x[2] * t)[:, None] * nu
+            return (pos - np.column_stack([x[0], x[1], h * x[2]])).T
+
+        self.u.interpolate(f)
+        self.u.x.scatter_forward()
+        self.lam.x.array[:] = 2.0 * float(rho(self.opts.s0, s)) ** (-1.0 / 3.0)  # free-body pressure
+        self._rigid_normalise()
+
+    def start_sphere(self, s: float | None = None) -> None:
+        """The analytic free-thickness sphere zone of ``forms.SphereRibbon`` as the start (ribbon only)."""
+        from forms import SphereRibbon
+
+        s = self.opts.s if s is None else s
+        rib = SphereRibbon(self.opts.s0, s, model="free-thickness")
+        self.start_lift(rib.shape, rib.normal, s=s)
+
+    def _rigid_normalise(self) -> None:
+        """Move the current deformation rigidly so that it satisfies the 3-2-1 support exactly."""
+        P = self.support_points
+        vals = self.eval(self.u, P)
+        f = P + vals
+        p1 = f[0]
+        v2, v3 = f[1] - p1, f[2] - p1
+        g1 = v2 / np.linalg.norm(v2)
+        g2 = v3 - (v3 @ g1) * g1
+        g2 /= np.linalg.norm(g2)
+        g3 = np.cross(g1, g2)
+        b = P[1][1] - P[0][1]
+        L2 = np.linalg.norm(v2)
+        alpha = np.sqrt(max(L2 ** 2 - b ** 2, 0.0)) * np.sign(P[1][0] - P[0][0])
+        a1 = np.array([alpha, b, 0.0]) / L2
+        a2 = np.cross([0.0, 0.0, 1.0], a1)
+        a2 /= np.linalg.norm(a2)
+        if (v3 @ g2) * a2[1] * (P[2][1] - P[0][1]) < 0:
+            a2 = -a2
+        a3 = np.cross(a1, a2)
+        Rm = np.column_stack([a1, a2, a3]) @ np.column_stack([g1, g2, g3]).T
+        h = float(self.h.value)
+        P0 = P[0]
+
+        def newu(x):
+            X = np.column_stack([x[0], x[1], h * x[2]])
+            return X
+
+        # u_new(X) = Rm (X + u(X) − p1) + P0 − X, applied dof-wise (u's dof coordinates are its nodes)
+        Xd = self.V.tabulate_dof_coordinates().copy()
+        Xd[:, 2] *= h
+        U = self.u.x.array.reshape(-1, 3)
+        pos = Xd[: len(U)] + U
+        self.u.x.array[:] = ((pos - p1) @ Rm.T + P0 * np.array([1, 1, h]) - Xd[: len(U)]).ravel()
+        self.u.x.scatter_forward()
+        del newu
+
+    # ------------------------------------------------------------------ evaluation
+    def eval(self, f: dolfinx.fem.Function, points_scaled: np.ndarray) -> np.ndarray:
+        """Values of f at points of the *scaled* mesh (M×3), identical on every rank."""
+        loc = compat.eval_points(f, points_scaled)
+        parts = self.comm.gather(loc, root=0)
+        if self.comm.rank == 0:
+            out = np.full_like(loc, np.nan)
+            for prt in parts:
+                ok = ~np.isnan(prt[:, 0]) & np.isnan(out[:, 0])
+                out[ok] = prt[ok]
+            if np.isnan(out).any():
+                raise SlabError(f"{int(np.isnan(out[:, 0]).sum())} evaluation points lie outside the slab")
+        else:
+            out = None
+        return self.comm.bcast(out, root=0)
+
+    # ------------------------------------------------------------------ solves
+    def energy(self) -> float:
+        """∫ F(C) dV at the current u (the physical energy; constraint terms excluded)."""
+        return assemble_scalar(self.E, self.comm)
+
+    def centroid_J(self) -> np.ndarray:
+        """J at the cell centroids (local DG0 array) — the quantity the AL drives to 1."""
+        self.Jc.interpolate(self._J_expr)
+        self.Jc.x.scatter_forward()
+        return self.Jc.x.array
+
+    def constraint_residual(self) -> dict:
+        """max |J − 1| at the centroids (the discrete constraint), pointwise range, and L2 of J − 1."""
+        Jc = self.centroid_J()
+        n = self.Q.dofmap.index_map.size_local
+        cmax = allmax(float(np.max(np.abs(Jc[:n] - 1))) if n else 0.0, self.comm)
+        l2 = np.sqrt(max(assemble_scalar(self._Jsq, self.comm), 0.0) / self.vol)
+        return {"centroid_max": cmax, "L2": float(l2)}
+
+    def solve_al(self, label: str = "") -> NewtonResult:
+        """Inner Newton solves and outer multiplier updates until max|J−1| (centroids) ≤ al_tol."""
+        o = self.opts
+        its, t0, last = 0, time.perf_counter(), None
+        outer = 0
+        for outer in range(1, o.al_max_outer + 1):
+            with self.timer("solve"):
+                last = self.newton.solve(label=f"{label} AL{outer}" if label else f"AL{outer}")
+            its += last.iterations
+            Jc = self.centroid_J()
+            n = self.Q.dofmap.index_map.size_local
+            viol = allmax(float(np.max(np.abs(Jc[:n] - 1))) if n else 0.0, self.comm)
+            self.history.append({"label": label, "outer": outer, "newton_its": last.iterations,
+                                 "constraint": viol, "energy": self.energy()})
+            if o.verbose:
+                print0(f"  [{label or 'AL'}] outer {outer}: Newton its {last.iterations}, max|J-1| (centroids) = {viol:.3e}",
+                       comm=self.comm)
+            if o.incompressibility == "penalty" or viol <= o.al_tol:
+                break
+            self.lam.x.array[:] -= float(self.kappa.value) * (Jc - 1.0)
+            self.lam.x.scatter_forward()
+        else:
+            raise NewtonError(f"{label}: augmented Lagrangian did not reach max|J-1| <= {o.al_tol:g} in "
+                              f"{o.al_max_outer} outer iterations (last {viol:.3e}); raise kappa")
+        self.al_iterations += outer
+        return dataclasses.replace(last, iterations=its, energy=self.energy(),
+                                   wall_time=time.perf_counter() - t0)
+
+    def solve_step(self, label: str = "") -> NewtonResult:
+        """solve_al, and if the result is not certified stable: perturb (seeded) and solve again (≤ 3×)."""
+        res = self.solve_al(label)
+        tries = 0
+        while res.stable is False and self.opts.perturbation > 0 and tries < 3:
+            tries += 1
+            print0(f"  [{label}] converged to an unstable state ({res.negative_eigenvalues} negative pivots): "
+                   f"adding the seeded perturbation and re-solving", comm=self.comm)
+            self.perturb()
+            r2 = self.solve_al(label + " re")
+            res = dataclasses.replace(r2, iterations=res.iterations + r2.iterations)
+        return res
+
+    def continuation_s(self, target: float | None = None, step: float = 0.125, label: str = "s",
+                       on_success: Callable | None = None) -> list:
+        """Continuation in s from its current value to ``target`` (adaptive; last good state kept)."""
+        from solver.continuation import continuation
+
+        target = self.opts.s if target is None else target
+        return continuation(lambda: self.solve_step(f"{label}={float(self.s.value):.4g}"), self.s, target,
+                            state=[self.u, self.lam], step=step, min_step=step / 64,
+                            on_success=on_success, label=label, comm=self.comm)
+
+    def inertia(self, kappa_factor: float = 1.0) -> tuple[int, int]:
+        """Negative and null pivots of the AL Hessian at the current state (κ scaled by ``kappa_factor``).
+
+        For κ large enough, the count equals that of the Hessian of the Lagrangian restricted to the
+        linearised constraint (the certificate "strict local minimum on the constraint"); computing it
+        at two κ tells whether κ is large enough.
+        """
+        k0 = float(self.kappa.value)
+        self.kappa.value = k0 * kappa_factor
+        try:
+            return self.newton.inertia()
+        finally:
+            self.kappa.value = k0
+
+    # ------------------------------------------------------------------ diagnostics
+    def midsurface(self) -> tuple[np.ndarray, np.ndarray]:
+        """(reference x, y of the vertices of S; deformed mid-surface points) on every rank."""
+        pts = self.comm.bcast(self.md.tri.points if self.comm.rank == 0 else None, root=0)
+        P = np.column_stack([pts, np.zeros(len(pts))])
+        U = self.eval(self.u, P)
+        return pts, np.column_stack([pts, np.zeros(len(pts))]) + U
+
+    def thickness_profiles(self, samples: np.ndarray, nz: int = 9) -> list[dict]:
+        """φ(x₃) = (f(x, x₃) − f(x, 0))·ν at sample points of S, ν the mid-surface normal there."""
+        h = float(self.h.value)
+        zs = np.linspace(-1, 1, nz)
+        out = []
+        ext = 1e-4
+        for (x, y) in np.atleast_2d(samples):
+            P = np.array([[x, y, z] for z in zs])
+            f = P * np.array([1, 1, h]) + self.eval(self.u, P)
+            dx = np.array([[x + ext, y, 0], [x - ext, y, 0], [x, y + ext, 0], [x, y - ext, 0]])
+            fd = dx * np.array([1, 1, 0]) + self.eval(self.u, dx)
+            nu = np.cross(fd[0] - fd[1], fd[2] - fd[3])
+            nu /= np.linalg.norm(nu)
+            f0 = f[nz // 2]
+            phi = (f - f0) @ nu
+            tang = np.linalg.norm((f - f0) - np.outer(phi, nu), axis=1)
+            coef = np.polyfit(zs * h, phi, 3)  # φ ≈ c1 x3 + c2 x3² + c3 x3³
+            out.append({"x": float(x), "y": float(y), "x3": (zs * h).tolist(), "phi": phi.tolist(),
+                        "thickness_stretch": float((phi[-1] - phi[0]) / (2 * h)),
+                        "phi_prime0": float(coef[2]), "phi_quadratic": float(coef[1]),
+                        "max_tangential_offset": float(tang.max())})
+        return out
+
+    def field_J_range(self) -> dict:
+        """min/max of det F at the centroids and at the DG2 nodes (pointwise, not constrained)."""
+        Jc = self.centroid_J()
+        n = self.Q.dofmap.index_map.size_local
+        Q2 = compat.function_space(self.msh, "DG", 2)
+        J2 = dolfinx.fem.Function(Q2)
+        compat.interpolate(J2, self.J)
+        n2 = Q2.dofmap.index_map.size_local
+        return {"centroid_min": allmin(float(Jc[:n].min()), self.comm), "centroid_max": allmax(float(Jc[:n].max()), self.comm),
+                "pointwise_min": allmin(float(J2.x.array[:n2].min()), self.comm),
+                "pointwise_max": allmax(float(J2.x.array[:n2].max()), self.comm)}
+
+    def reactions(self) -> float:
+        """max |R| at the supported dofs (zero for a self-equilibrated free body: the support is stress-free)."""
+        import dolfinx.fem.petsc
+        from petsc4py import PETSc
+
+        b = self.newton.b
+        with b.localForm() as loc:
+            loc.set(0.0)
+        for r in self.newton.R_parts:
+            dolfinx.fem.petsc.assemble_vector(b, r)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        vals = []
+        for bc in self.bcs:
+            idx = bc.dof_indices()[0] if hasattr(bc, "dof_indices") else bc.dof_indices
+            n = self.V.dofmap.index_map.size_local * 3
+            idx = idx[idx < n]
+            vals.append(np.abs(b.array[idx]).max() if len(idx) else 0.0)
+        return allmax(max(vals) if vals else 0.0, self.comm)
+
+    def dofs(self) -> dict:
+        im = self.V.dofmap.index_map
+        return {"u": int(im.size_global * self.V.dofmap.index_map_bs),
+                "multiplier": int(self.Q.dofmap.index_map.size_global)}
+
+    def diagnostics(self, samples: np.ndarray | None = None, ribbon_ends: tuple[float, float] | None = None) -> dict:
+        """The spec's diagnostics of the current state (collective)."""
+        from solver.diagnostics import end_gap, fit_sphere
+
+        ref, deff = self.midsurface()
+        d = {"energy": {"total": self.energy(), "per_2h_area": self.energy() / self.vol},
+             "det_F": self.field_J_range(), "constraint_residual": self.constraint_residual(),
+             "dofs": self.dofs()}
+        try:
+            fs = fit_sphere(deff)
+            d["midsurface"] = {"sphere_radius": fs["radius"], "sphere_center": fs["center"],
+                               "sphere_rms": fs["rms"], "sphere_max_dev": fs["max_dev"]}
+        except ValueError:
+            d["midsurface"] = {"sphere_radius": float("inf"), "sphere_center": None, "sphere_rms": None,
+                               "sphere_max_dev": None, "flat": True}
+        if ribbon_ends is not None:
+            d["midsurface"]["end_gap"] = end_gap(ref, deff, *ribbon_ends)
+        if samples is not None:
+            d["thickness_profiles"] = self.thickness_profiles(samples)
+        d["support_reaction_max"] = self.reactions()
+        return d, ref, deff
+
+    # ------------------------------------------------------------------ output
+    def director_field(self) -> dolfinx.fem.Function:
+        """n = Fm/|Fm| interpolated into P1 (for ParaView)."""
+        P1 = compat.function_space(self.msh, "Lagrange", 1, (3,))
+        n = dolfinx.fem.Function(P1, name="director_n")
+        compat.interpolate(n, slabforms.conveyed_director(self.F, self.m))
+        return n
+
+    def write_fields(self, path: str | Path) -> Path:
+        """XDMF of u, n, J and the thickness stretch |F e3| on the *physical* slab (x₃ = hζ)."""
+        from solver.output import write_xdmf
+
+        P1 = compat.function_space(self.msh, "Lagrange", 1)
+        J1 = dolfinx.fem.Function(P1, name="det_F")
+        compat.interpolate(J1, self.J)
+        l3 = dolfinx.fem.Function(P1, name="thickness_stretch")
+        Fe3 = self.F * ufl.as_vector([0.0, 0.0, 1.0])
+        compat.interpolate(l3, ufl.sqrt(ufl.inner(Fe3, Fe3)))
+        h = float(self.h.value)
+        x = self.msh.geometry.x
+        x[:, 2] *= h  # ParaView sees the physical slab; restored below
+        try:
+            return write_xdmf(path, self.msh, [self.u, self.director_field(), J1, l3],
+                              ["displacement", "director_n", "det_F", "thickness_stretch"])
+        finally:
+            x[:, 2] /= h
+
+    def thickness_stretch_at(self, ref_xy: np.ndarray) -> np.ndarray:
+        P1 = compat.function_space(self.msh, "Lagrange", 1)
+        l3 = dolfinx.fem.Function(P1)
+        Fe3 = self.F * ufl.as_vector([0.0, 0.0, 1.0])
+        compat.interpolate(l3, ufl.sqrt(ufl.inner(Fe3, Fe3)))
+        return self.eval(l3, np.column_stack([ref_xy, np.zeros(len(ref_xy))]))[:, 0]
+
+    def destroy(self) -> None:
+        self.newton.destroy()
+
+
+# ====================================================================== driver
+def ribbon_problem(length: float, size: float, layers: int, opts: SlabOptions, width: float = 1.0,
+                   kind: str = "structured", comm=MPI.COMM_WORLD, y_levels=None) -> SlabProblem:
+    """The sphere-ribbon slab (or a segment of length ``length`` < ℓ) on a structured mesh."""
+    import meshes
+
+    t0 = time.perf_counter()
+    md = meshes.ribbon_slab(length, width, size=size, layers=layers, h=1.0, kind=kind, comm=comm,
+                            **({"y_levels": y_levels} if y_levels is not None else {}))
+    tm = time.perf_counter() - t0
+    prob = SlabProblem(md, "ribbon", opts)
+    prob.timer.phases["mesh"] = tm
+    prob.length, prob.width = length, width
+    return prob
+
+
+def solve_ribbon(prob: SlabProblem, start: str = "flat", step: float = 0.125) -> dict:
+    """Solve the ribbon at opts.s from the given start; return the run record (iterations, timings)."""
+    o = prob.opts
+    t0 = time.perf_counter()
+    if start == "flat":
+        prob.start_flat()
+        steps = prob.continuation_s(o.s, step=step)
+        its = [st.iterations for st in steps]
+        res_stable = steps[-1].stable
+        neg = steps[-1].negative_eigenvalues
+    elif start == "sphere":
+        prob.start_sphere()
+        r = prob.solve_step("sphere start")
+        its, res_stable, neg, steps = [r.iterations], r.stable, r.negative_eigenvalues, []
+    else:
+        raise SlabError(f"unknown start {start!r} (flat | sphere; lift via SlabProblem.start_lift)")
+    return {"start": start, "newton_iterations": int(sum(its)), "newton_iterations_per_step": its,
+            "continuation_steps": len(its), "stable": res_stable, "negative_eigenvalues": neg,
+            "al_outer_iterations": prob.al_iterations, "wall_time_solve": time.perf_counter() - t0,
+            "s_values": [st.value for st in steps]}
