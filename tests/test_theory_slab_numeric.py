@@ -58,7 +58,7 @@ class Surface:
         Cinv = np.stack([np.stack([C[..., 1, 1], -C[..., 0, 1]], -1), np.stack([-C[..., 0, 1], C[..., 0, 0]], -1)], -2) / detC[..., None, None]
         H = 0.5 * np.einsum("...ij,...ji->...", Cinv, B)
         K = (B[..., 0, 0] * B[..., 1, 1] - B[..., 0, 1] ** 2) / detC
-        return dict(y=Y, nu=nu, C=C, B=B, H=H, K=K, J=np.sqrt(detC))
+        return dict(y=Y, Y1=Y1, Y2=Y2, nu=nu, C=C, B=B, H=H, K=K, J=np.sqrt(detC))
 
     def f(self, a, b, x3):
         """The slab deformation f = y + phi nu with the exact profile."""
@@ -167,3 +167,63 @@ def test_free_thickness_model_h4(name, surf):
     assert np.all((sl_nog > 1.5) & (sl_nog < 2.5)), sl_nog
     res_paper, _ = slab_vs_blended(surf, PTS, E.AREA_PRESERVING, with_gradJ=False)
     assert np.min(res_paper[-1]) > 1e-3  # the det C = 1 formulas are not the 3D energy here
+
+
+def test_connector_identities():
+    """Sec. III on a det C = 1 surface with a non-uniform director (sheared Archimedes sphere and
+    the torus saddle): the connectors c = (grad m)^T m_perp, c* = (grad n)^T n_perp,
+    d1 = (grad n)^T nu, d2 = (grad n_perp)^T nu computed by complex step satisfy eqs.
+    c_star_m_perp, c_star_m, d_12_d21, c_star, H, K and nabla_c_star_skew_part (the last by
+    central differences of c*, hence the looser tolerance)."""
+    for surf, pts in [(ARCHIMEDES, PTS), (TORUS_SADDLE, PTS_TORUS)]:
+        def fields(a, b):
+            g = surf.geometry(a, b)
+            th = surf.theta(a, b)
+            m = np.stack([np.cos(th), np.sin(th)], -1)
+            mp = np.stack([-np.sin(th), np.cos(th)], -1)
+            Gy = np.stack([g["Y1"], g["Y2"]], -1)
+            av = np.einsum("...ij,...j->...i", Gy, m)
+            n = av / np.sqrt(np.sum(av * av, -1))[..., None]
+            npp = np.cross(g["nu"], n)
+            C = g["C"]
+            q = lambda u, v: np.einsum("...i,...ij,...j->...", u, C, v)  # noqa: E731
+            return dict(m=m, mp=mp, n=n, npp=npp, nu=g["nu"], a2=q(m, m), cab=q(m, mp), b2=q(mp, mp),
+                        C=C, H=g["H"], K=g["K"])
+
+        def grad(key, a, b):
+            return np.stack([fields(a + 1j * EPS, b + 0j)[key].imag / EPS,
+                             fields(a + 0j, b + 1j * EPS)[key].imag / EPS], -1)
+
+        def cstar(a, b):
+            f = fields(a, b)
+            return np.einsum("pij,pi->pj", grad("n", a, b), f["npp"].real)
+
+        a, b = pts[:, 0], pts[:, 1]
+        f = {k: v.real for k, v in fields(a, b).items()}
+        m, mp = f["m"], f["mp"]
+        dn, dnp = grad("n", a, b), grad("npp", a, b)
+        c = np.einsum("pij,pi->pj", grad("m", a, b), mp)
+        cs = np.einsum("pij,pi->pj", dn, f["npp"])
+        d1 = np.einsum("pij,pi->pj", dn, f["nu"])
+        d2 = np.einsum("pij,pi->pj", dnp, f["nu"])
+        A = np.sqrt(f["a2"])
+        bp = f["cab"] / A
+        ga2, gcab, gb2 = grad("a2", a, b), grad("cab", a, b), grad("b2", a, b)
+        gA = ga2 / (2 * A[:, None])
+        gbp = gcab / A[:, None] - f["cab"][:, None] * gA / f["a2"][:, None]
+        dt = lambda u, v: np.sum(u * v, -1)  # noqa: E731
+        assert np.max(np.abs(A * dt(c, m) - dt(gA, mp) + bp * dt(c, mp) + dt(gbp, m) - dt(cs, m) / A)) < 1e-12
+        assert np.max(np.abs(A * dt(cs, mp) - bp * dt(cs, m) - dt(c, mp) / A + dt(gA, m) / A ** 2)) < 1e-12
+        assert np.max(np.abs(A * dt(d1, mp) - bp * dt(d1, m) - dt(d2, m) / A)) < 1e-12
+        Cc = np.einsum("pij,pj->pi", f["C"], c)
+        rhs = (Cc - 0.5 * (f["cab"] / f["a2"])[:, None] * ga2 + dt(gcab, m)[:, None] * m
+               + 0.5 * dt(gb2, m)[:, None] * mp - 0.5 * dt(ga2, mp)[:, None] * m)
+        assert np.max(np.abs(cs - rhs)) < 1e-12
+        d11, d12, d21, d22 = dt(d1, m), dt(d1, mp), dt(d2, m), dt(d2, mp)
+        assert np.max(np.abs(-0.5 * (d11 / A + A * d22 - bp * d21) - f["H"])) < 1e-12
+        assert np.max(np.abs(d11 * d22 - d12 * d21 - f["K"])) < 1e-12
+        hh = 1e-5
+        dcs_x = (cstar(a + hh, b) - cstar(a - hh, b)) / (2 * hh)
+        dcs_y = (cstar(a, b + hh) - cstar(a, b - hh)) / (2 * hh)
+        curl = dcs_y[:, 0] - dcs_x[:, 1]  # (grad c* - grad c*^T)_{12} = d c*_1/dy - d c*_2/dx
+        assert np.max(np.abs(curl - f["K"])) < 1e-7
