@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .energies import (AREA_PRESERVING, FREE_THICKNESS, MODELS, C_optimal, bending_density_f3,
+from .energies import (AREA_PRESERVING, MODELS, C_optimal, bending_density_f3,
                        lambda1 as _lambda1, rho as _rho, stretching_density_f1)
 
 __all__ = ["SphereRibbon"]
@@ -198,6 +198,3 @@ class SphereRibbon:
                 "d11": self.d11, "d22": self.d22, "ell": self.ell, "R": self.R, "r": self.r,
                 "theta": self.theta, "dilation": self.dilation, "beta1": float(self.beta(1.0)),
                 **self.densities()}
-
-
-FREE = FREE_THICKNESS  # re-export convenience
