@@ -98,14 +98,14 @@ def director_expression(director: Any, x: Any) -> Any:
             return slabforms.ribbon_director_ufl(x)
         raise SlabError(f"unknown director {director!r} (use 'ribbon', an angle, a vector or a UFL expression)")
     if isinstance(director, (int, float)):
-        return ufl.as_vector([float(np.cos(director)), float(np.sin(director)), 0.0])
+        return np.array([np.cos(director), np.sin(director), 0.0])
     if isinstance(director, (list, tuple, np.ndarray)):
         v = np.asarray(director, dtype=float).ravel()
         if v.size not in (2, 3) or abs(np.linalg.norm(v) - 1) > 1e-10:
             raise SlabError(f"a uniform director must be a unit 2- or 3-vector (got {v.tolist()}, |m| = {np.linalg.norm(v):.6g})")
         if v.size == 3 and abs(v[2]) > 1e-12:
-            raise SlabError("the director must lie in the plane of S (m·e3 = 0)")
-        return ufl.as_vector([float(v[0]), float(v[1]), 0.0])
+            raise SlabError("the director must be planar: it lies in the plane of S (m·e3 = 0)")
+        return np.array([v[0], v[1], 0.0])
     if callable(director) and not hasattr(director, "ufl_shape"):
         director = director(x)
     return slabforms.pad_director(director)
@@ -144,7 +144,10 @@ class SlabProblem:
         c = lambda v: dolfinx.fem.Constant(msh, np.float64(v))  # noqa: E731
         self.s0, self.s, self.h, self.kappa = c(o.s0), c(o.s), c(o.h), c(o.kappa)
         x = ufl.SpatialCoordinate(msh)
-        self.m = director_expression(director, x)
+        m = director_expression(director, x)
+        if isinstance(m, np.ndarray):  # uniform: a Constant (it carries the mesh, Expressions need one)
+            m = dolfinx.fem.Constant(msh, m)
+        self.m = m
         self._check_director()
         F = slabforms.deformation_gradient(self.u, self.h)
         self.F = F
@@ -428,12 +431,17 @@ class SlabProblem:
         return res
 
     def continuation_s(self, target: float | None = None, step: float = 0.125, label: str = "s",
-                       on_success: Callable | None = None) -> list:
-        """Continuation in s from its current value to ``target`` (adaptive; last good state kept)."""
+                       on_success: Callable | None = None, perturb_unstable: bool = True) -> list:
+        """Continuation in s from its current value to ``target`` (adaptive; last good state kept).
+
+        ``perturb_unstable=False`` follows the (symmetric) branch of the start even where it is
+        unstable — used to certify the flat state on both sides of its stability threshold.
+        """
         from solver.continuation import continuation
 
         target = self.opts.s if target is None else target
-        return continuation(lambda: self.solve_step(f"{label}={float(self.s.value):.4g}"), self.s, target,
+        step_fn = self.solve_step if perturb_unstable else self.solve_al
+        return continuation(lambda: step_fn(f"{label}={float(self.s.value):.4g}"), self.s, target,
                             state=[self.u, self.lam], step=step, min_step=step / 64,
                             on_success=on_success, label=label, comm=self.comm)
 
@@ -450,6 +458,23 @@ class SlabProblem:
             return self.newton.inertia()
         finally:
             self.kappa.value = k0
+
+    def flat_state(self, h: float, label: str = "") -> dict:
+        """Solve the flat (x₃-symmetric) branch at half-thickness h from the current flat state.
+
+        No perturbation is added and Newton's saddle escape is off, so the iterates keep the mirror
+        symmetry of mesh and start; the certificate then says whether the flat state is a strict
+        local minimum. The inertia is computed at κ and at 10κ: equal counts show κ is large enough
+        for the AL Hessian's inertia to be that of the Hessian on the constraint.
+        """
+        self.h.value = h
+        res = self.solve_al(label or f"flat h={h:.4g}")
+        neg10, null10 = self.inertia(10.0)
+        d, _, deff = self.diagnostics()
+        zspan = float(np.ptp(deff[:, 2]))
+        return {"h": float(h), "s": float(self.s.value), "negative_eigenvalues": res.negative_eigenvalues,
+                "null_pivots": res.zero_pivots, "negative_eigenvalues_10kappa": neg10, "stable": res.stable,
+                "newton_iterations": res.iterations, "energy": res.energy, "midsurface_z_span": zspan}
 
     # ------------------------------------------------------------------ diagnostics
     def midsurface(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,83 @@
+"""Critical thickness of the flat ribbon in 3D: the h below which the flat state stops being a minimum.
+
+For s₀ = 1/2, s = 1 the flat, in-plane stretched slab is an exact equilibrium (mirror symmetry
+x₃ → −x₃ of the mesh and of the start). We follow that branch (no perturbation, no saddle escape)
+by continuation in s at the largest h, then in h, and read the inertia of the AL Hessian at every
+state (at κ and 10κ). Bisection in log h between a stable and an unstable state brackets h_c.
+
+    mpirun -n 2 .venv/bookworm/bin/python benchmarks/bench_slab3d_critical.py --length 10.883 --size 0.15
+
+Writes ``benchmarks/results/slab3d_critical_<tag>.json`` (every state: h, negative pivots, energy).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from forms import SphereRibbon
+from solver.mpiutils import print0
+from solver.slab3d import SlabOptions, ribbon_problem
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--length", type=float, default=None, help="ribbon length (default: the paper's ℓ)")
+    ap.add_argument("--size", type=float, default=0.15)
+    ap.add_argument("--layers", type=int, default=2)
+    ap.add_argument("--h-stable", type=float, default=0.05, help="an h where flat is stable")
+    ap.add_argument("--h-unstable", type=float, default=0.01, help="an h where flat is unstable")
+    ap.add_argument("--rtol", type=float, default=0.02, help="relative width of the final bracket")
+    ap.add_argument("--kappa", type=float, default=1000.0)
+    ap.add_argument("--tag", default="")
+    a = ap.parse_args()
+    rib = SphereRibbon(0.5, 1.0)
+    L = a.length or rib.ell
+    t0 = time.perf_counter()
+    prob = ribbon_problem(L, a.size, a.layers, SlabOptions(h=a.h_stable, kappa=a.kappa, perturbation=0.0,
+                                                            verbose=False, prefix="crit_"))
+    print0(f"ribbon {L:.4g} x 1, size {a.size}, {a.layers} layers: {prob.dofs()} dofs")
+    prob.start_flat()
+    prob.continuation_s(1.0, step=0.25, perturb_unstable=False, label="s (flat)")
+    states = []
+
+    def evaluate(h: float) -> dict:
+        st = prob.flat_state(h)
+        st["wall_time"] = time.perf_counter() - t0
+        states.append(st)
+        print0(f"h = {h:.5g}: negative pivots {st['negative_eigenvalues']} (10κ: {st['negative_eigenvalues_10kappa']}), "
+               f"z-span {st['midsurface_z_span']:.2e}, E = {st['energy']:.10e}, its {st['newton_iterations']}")
+        return st
+
+    hi = evaluate(a.h_stable)
+    if not hi["stable"]:
+        raise SystemExit(f"flat is not stable at h = {a.h_stable}: raise --h-stable")
+    lo = evaluate(a.h_unstable)
+    if lo["stable"]:
+        raise SystemExit(f"flat is stable at h = {a.h_unstable}: lower --h-unstable")
+    h_hi, h_lo = a.h_stable, a.h_unstable
+    while h_hi / h_lo > 1 + a.rtol:
+        hm = float(np.sqrt(h_hi * h_lo))
+        st = evaluate(hm)
+        if st["stable"]:
+            h_hi = hm
+        else:
+            h_lo = hm
+    out = {"length": L, "size": a.size, "layers": a.layers, "kappa": a.kappa, "dofs": prob.dofs(),
+           "ranks": MPI.COMM_WORLD.size, "h_critical_bracket": [h_lo, h_hi],
+           "h_critical": float(np.sqrt(h_lo * h_hi)), "states": sorted(states, key=lambda d: d["h"]),
+           "wall_time_s": time.perf_counter() - t0}
+    print0(f"critical thickness: h_c in [{h_lo:.5g}, {h_hi:.5g}]  ({out['wall_time_s']:.0f} s)")
+    if MPI.COMM_WORLD.rank == 0:
+        res = Path(__file__).parent / "results"
+        res.mkdir(exist_ok=True)
+        tag = a.tag or f"L{L:.3g}_size{a.size}_layers{a.layers}"
+        (res / f"slab3d_critical_{tag}.json").write_text(json.dumps(out, indent=1, default=float) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,111 @@
+"""3D slab solver: patch test, exact incompressibility (AL vs penalty), input errors.
+
+References are independent of the code under test:
+- patch test: the free body with a uniform director relaxes to the affine spontaneous deformation
+  whose stretches minimise the trace formula (forms.energies.trace_formula, the definition-level
+  numpy path, not the UFL density) over isochoric diagonal stretches — minimised here with scipy;
+  the theory (docs/solver3d.md) gives λ_m² = ρ^{2/3}, λ_⊥² = λ₃² = ρ^{−1/3}, ρ = (1+s)/(1+s₀), energy
+  density 3ρ^{−1/3} and pressure (multiplier) 2ρ^{−1/3}. P2 represents affine maps exactly, so
+  the only error is the solver tolerance (1e-9);
+- exact incompressibility: the AL solution does not depend on κ (a property of an exactly
+  enforced constraint), while the quasi-incompressible penalty converges to it like 1/κ.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+import meshes
+from forms.energies import trace_formula
+from solver.slab3d import SlabError, SlabOptions, SlabProblem
+
+
+def _slab(size=0.5, layers=2, L=1.0):
+    return meshes.slab_3d(meshes.rectangle_triangulation(L, 1.0, size), layers=layers, h=1.0)
+
+
+def free_body_stretches(s0: float, s: float, theta: float):
+    """Minimise the trace formula over F = diag(a, b, 1/(ab)) in the frame (m, m⊥, e3) (scipy)."""
+    m = np.array([1.0, 0.0, 0.0])
+
+    def energy(p):
+        a, b = np.exp(p)
+        return float(trace_formula(np.diag([a, b, 1 / (a * b)]), m, s0, s))
+
+    res = minimize(energy, [0.1, -0.05], method="Nelder-Mead", options={"xatol": 1e-13, "fatol": 1e-15, "maxiter": 4000})
+    a, b = np.exp(res.x)
+    return a, b, 1 / (a * b), res.fun
+
+
+@pytest.mark.mpi
+def test_patch_uniform_director_free_slab():
+    s0, s, theta, h = 0.5, 1.0, 0.3, 0.1
+    prob = SlabProblem(_slab(), theta, SlabOptions(s0=s0, s=s, h=h, verbose=False, prefix="patch_"))
+    prob.start_flat()  # reference + the seeded dome perturbation: the solver must remove it
+    steps = prob.continuation_s(s, step=0.25)
+    assert steps[-1].stable and steps[-1].negative_eigenvalues == 0
+    a, b, c, f_min = free_body_stretches(s0, s, theta)
+    rho = (1 + s) / (1 + s0)
+    assert abs(a ** 2 - rho ** (2 / 3)) < 1e-6 and abs(b ** 2 - rho ** (-1 / 3)) < 1e-6  # the theory's stretches
+    assert abs(c - b) < 1e-6  # transversely isotropic: thickness stretch = in-plane cross stretch
+    # energy: density f_min uniformly over the slab (volume 2h·1)
+    E = prob.energy()
+    assert abs(E - f_min * 2 * h) < 1e-9 * E, (E, f_min * 2 * h)
+    # the solution is affine: fit u = A X + b at interior points, check C = FᵀF = U² and det F = 1
+    rng = np.random.default_rng(3)
+    P = np.column_stack([rng.uniform(0.05, 0.95, 30), rng.uniform(0.05, 0.95, 30), rng.uniform(-0.95, 0.95, 30)])
+    U = prob.eval(prob.u, P)
+    X = P * np.array([1, 1, h])
+    coef, res, *_ = np.linalg.lstsq(np.column_stack([X, np.ones(len(X))]), U, rcond=None)
+    fit_err = np.abs(np.column_stack([X, np.ones(len(X))]) @ coef - U).max()
+    assert fit_err < 1e-9  # affine to solver tolerance
+    F = np.eye(3) + coef[:3].T
+    m = np.array([np.cos(theta), np.sin(theta), 0.0])
+    mp = np.array([-np.sin(theta), np.cos(theta), 0.0])
+    Q = np.column_stack([m, mp, [0, 0, 1]])
+    C_expected = Q @ np.diag([a ** 2, b ** 2, c ** 2]) @ Q.T
+    assert np.abs(F.T @ F - C_expected).max() < 1e-8
+    assert abs(np.linalg.det(F) - 1) < 1e-10
+    # the multiplier is the pressure of the stress-free state, 2ρ^{-1/3} (docs/solver3d.md)
+    assert np.abs(prob.lam.x.array - 2 * rho ** (-1 / 3)).max() < 1e-7
+    # the 3-2-1 support carries no load
+    assert prob.reactions() < 1e-12
+    prob.destroy()
+
+
+def test_exact_constraint_is_kappa_independent_and_penalty_converges_like_one_over_kappa():
+    md = _slab(size=0.25, layers=2)
+    out = {}
+    for inc, kappa in (("al", 100.0), ("al", 1000.0), ("penalty", 1e3), ("penalty", 1e4)):
+        prob = SlabProblem(md, "ribbon", SlabOptions(h=0.05, kappa=kappa, incompressibility=inc, verbose=False,
+                                                     perturbation=0.0, prefix=f"alpen_{inc}{int(kappa)}_"))
+        prob.start_flat()
+        prob.continuation_s(1.0, step=0.5, perturb_unstable=False)
+        out[(inc, kappa)] = (prob.energy(), prob.constraint_residual()["centroid_max"])
+        prob.destroy()
+    E_al = out[("al", 100.0)][0]
+    assert abs(out[("al", 1000.0)][0] - E_al) < 1e-10 * E_al  # κ only changes the path, not the answer
+    assert out[("al", 100.0)][1] < 1e-10 and out[("al", 1000.0)][1] < 1e-10
+    e3, e4 = (abs(out[("penalty", k)][0] - E_al) for k in (1e3, 1e4))
+    assert 7 < e3 / e4 < 13  # first order in 1/κ (the penalty relaxes the constraint by O(1/κ))
+    c3, c4 = out[("penalty", 1e3)][1], out[("penalty", 1e4)][1]
+    assert 7 < c3 / c4 < 13 and c4 > 1e-6  # the penalty's constraint error: O(1/κ), never "exact"
+
+
+def test_bad_input_is_named():
+    for kw, match in (({"s0": -1.0}, "s0"), ({"s": -1.2}, "s must"), ({"h": 0.0}, "half-thickness"),
+                      ({"kappa": -1.0}, "kappa"), ({"incompressibility": "mixed"}, "incompressibility"),
+                      ({"degree": 1}, "degree")):
+        with pytest.raises(SlabError, match=match):
+            SlabOptions(**kw).validate()
+    md = _slab(size=1.0, layers=1)
+    with pytest.raises(SlabError, match="unit"):
+        SlabProblem(md, [1.0, 1.0], SlabOptions(verbose=False, prefix="bad1_"))
+    with pytest.raises(SlabError, match="planar"):
+        SlabProblem(md, [0.0, 0.0, 1.0], SlabOptions(verbose=False, prefix="bad2_"))
+    with pytest.raises(SlabError, match="unknown director"):
+        SlabProblem(md, "spiral", SlabOptions(verbose=False, prefix="bad3_"))
+    physical = meshes.slab_3d(meshes.rectangle_triangulation(1.0, 1.0, 1.0), layers=1, h=0.05)
+    with pytest.raises(SlabError, match="scaled"):
+        SlabProblem(physical, 0.0, SlabOptions(verbose=False, prefix="bad4_"))
