@@ -1,0 +1,120 @@
+r"""Kinematics and curvature of a sheet posed on its flat reference domain (pure UFL).
+
+The unknown is the deformation :math:`y: S \to \mathbb{R}^3` of a flat 2D domain S (a triangle mesh
+with a 3-component field); nothing here needs a manifold mesh. With ``G = grad y`` (3x2) and the
+second gradient ``L = grad grad y`` (3x2x2, ``L[a, i, j] = d_i d_j y_a``):
+
+=================  ===============================================================================
+``C``              ``G^T G``, the 2x2 stretching tensor (eq. C)
+``J``              ``sqrt(det C)`` = ``|y_,1 x y_,2|`` (area stretch; 1 under eq. det_C=1)
+``nu``             ``y_,1 x y_,2 / J``, the unit normal of the deformed surface
+``b``              ``b_ij = nu . d_i d_j y``, the second fundamental form in reference coordinates
+``B``              ``G^T (grad nu) = -b`` (since ``nu . y_,i = 0``), as used by
+                   :func:`forms.energies.curvature_invariants`
+``H``              ``tr(C^{-1} B)/2 = -tr(C^{-1} b)/2``  (``H = tr(grad_s nu)/2``: +1/R on a sphere
+                   with the outer normal)
+``K``              ``det B / det C = det b / det C``
+``a1hat``          ``n . (grad_s nu) n = m.Bm / m.Cm`` with ``n = Gm/|Gm|`` (eq. a_1_hat)
+=================  ===============================================================================
+
+Why ``b`` from ``L`` and not ``grad(nu)``: for a C^0 finite-element ``y`` the elementwise second
+gradient is what the interior-penalty method (``solver/sheet2d.py``) differentiates with respect
+to, through a ``ufl.variable``; ``grad(nu)`` would hide ``L`` inside a chain rule. The two agree
+exactly (``B = -b``) and a test checks it.
+
+Everything takes ``G`` and ``L`` as arguments (not ``y``) so that the same expressions can be
+evaluated with ``'+'``/``'-'`` restrictions on facets and with ``L`` a ``ufl.variable``.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import ufl
+
+__all__ = ["stretch_tensor", "area_stretch", "unit_normal", "second_fundamental_form",
+           "curvatures", "director_ufl", "theorema_egregium_K", "principal_curvatures"]
+
+
+def stretch_tensor(G: Any) -> Any:
+    """``C = G^T G`` (2x2) from the 3x2 deformation gradient ``G``."""
+    return ufl.dot(ufl.transpose(G), G)
+
+
+def _normal_vector(G: Any) -> Any:
+    return ufl.cross(ufl.as_vector([G[i, 0] for i in range(3)]), ufl.as_vector([G[i, 1] for i in range(3)]))
+
+
+def area_stretch(G: Any) -> Any:
+    """``J = |y_,1 x y_,2| = sqrt(det C)``."""
+    N = _normal_vector(G)
+    return ufl.sqrt(ufl.dot(N, N))
+
+
+def unit_normal(G: Any) -> Any:
+    """``nu = y_,1 x y_,2 / |y_,1 x y_,2|``."""
+    N = _normal_vector(G)
+    return N / ufl.sqrt(ufl.dot(N, N))
+
+
+def second_fundamental_form(G: Any, L: Any) -> Any:
+    """``b_ij = nu . d_i d_j y`` (2x2, symmetric) from ``G = grad y`` and ``L = grad grad y``."""
+    nu = unit_normal(G)
+    a = ufl.Index()
+    return ufl.as_matrix([[nu[a] * L[a, i, j] for j in range(2)] for i in range(2)])
+
+
+def curvatures(G: Any, L: Any, m: Any) -> tuple[Any, Any, Any, Any]:
+    """``(C, H, K, a1hat)`` of the deformed surface, with the conventions of forms.energies.
+
+    ``H = tr(grad_s nu)/2 = -tr(C^{-1} b)/2``, ``K = det b/det C``, ``a1hat = -m.bm/m.Cm``.
+    """
+    C = stretch_tensor(G)
+    b = second_fundamental_form(G, L)
+    H = -ufl.tr(ufl.dot(ufl.inv(C), b)) / 2
+    K = ufl.det(b) / ufl.det(C)
+    a1hat = -ufl.dot(m, ufl.dot(b, m)) / ufl.dot(m, ufl.dot(C, m))
+    return C, H, K, a1hat
+
+
+def principal_curvatures(H: Any, K: Any) -> tuple[Any, Any]:
+    """``kappa_{1,2} = H -+ sqrt(H^2 - K)`` (``kappa_1 <= kappa_2``; round-off guarded)."""
+    disc = ufl.sqrt(ufl.max_value(H * H - K, 0.0))
+    return H - disc, H + disc
+
+
+def director_ufl(kind: str, x: Any, angle: float = 0.0) -> Any:
+    """An imprinted director as a UFL expression of the reference coordinates ``x``.
+
+    Evaluated exactly at every quadrature point, in cells and on facets (an interpolated director
+    would carry the O(sqrt(1 - y)) interpolation error of the ribbon's m near its top edge y = 1).
+
+    Args:
+        kind: ``"ribbon"`` (``m = (sqrt(1 - y^2), y)``, the numpy reference being
+            :func:`forms.directors.ribbon_director`; a test compares them) or ``"uniform"``.
+        x: ``ufl.SpatialCoordinate`` of the 2D mesh.
+        angle: the angle of a uniform director.
+    """
+    if kind == "ribbon":
+        yy = x[1]
+        return ufl.as_vector([ufl.sqrt(ufl.max_value(1.0 - yy * yy, 0.0)), yy])
+    if kind == "uniform":
+        import math
+
+        return ufl.as_vector([math.cos(angle), math.sin(angle)])
+    raise ValueError(f"unknown director kind {kind!r} (expected 'ribbon' or 'uniform')")
+
+
+def theorema_egregium_K(m: Any, lambda1: Any) -> Any:
+    r"""Gaussian curvature predicted from the metric ``C0`` and the director alone,
+    eq. theorema_egregium_reduced: :math:`K = (\lambda_1^2 - \lambda_1^{-2})(c_2^2 - c_1^2 + c_{12})`.
+
+    ``c = (grad m)^T m_perp`` (eq. connector_c_1), ``c1 = c.m``, ``c2 = c.m_perp``,
+    ``c12 = m.(grad c) m_perp`` (eq. c1_c2_c12). ``m`` must be a UFL expression of the
+    spatial coordinate (differentiable symbolically), e.g. from :func:`director_ufl`.
+    """
+    mp = ufl.as_vector([-m[1], m[0]])
+    c = ufl.dot(ufl.transpose(ufl.grad(m)), mp)
+    c1 = ufl.dot(c, m)
+    c2 = ufl.dot(c, mp)
+    c12 = ufl.dot(m, ufl.dot(ufl.grad(c), mp))
+    return (lambda1 ** 2 - lambda1 ** -2) * (c2 * c2 - c1 * c1 + c12)

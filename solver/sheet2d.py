@@ -1,0 +1,781 @@
+r"""The 2D reduced solver: the blended energy ``h f1 + h^3 f3`` of a sheet on its flat reference S.
+
+Unknown: the deformation ``y: S -> R^3`` in a vector Lagrange space P_k (k = 2, 3) on a 2D mesh.
+Energy (spec scaling, ../shared/spec/run-outputs.md): ``E(y) = \int_S h f1(C) + h^3 f3(C, H, K, a1hat) dA``
+with the densities of :mod:`forms.energies` (written once) and the kinematics of :mod:`forms.sheet`.
+
+Curvature discretisation — C^0 interior penalty (C0-IP) with a consistency term
+--------------------------------------------------------------------------------
+``y`` is only C^0, so the elementwise second gradient ``L_h = grad grad y`` misses the jumps of
+``grad y`` across edges. With ``W(G, L)`` the energy density, ``M = dW/dL`` (3x2x2) and
+``[[d_n y]]`` the jump of the normal derivative (tangential derivatives are continuous):
+
+.. math:: E_h(y; \bar y) = \sum_T \int_T W(\nabla y, \nabla^2 y)
+          - \sum_{e} \int_e \{M(\bar y)\}_{aij}\, [\![\partial_n y]\!]_a\, n_i n_j
+          + \sum_e \int_e \frac{\sigma \bar D}{2 h_e} |[\![\partial_n y]\!]|^2,
+
+over interior edges (and clamped boundary edges, with ``[[d_n y]] = d_n y - d_n g``), where
+``\bar D = (16/3) h^3`` is the bending stiffness scale of f3 (``(2/3) 2 (8H^2)`` ≈ ``(8/3) b^2``)
+and ``\bar y`` is the *lagged* state of the outer loop (``\bar y <- y`` until it stops changing).
+At the fixed point ``\bar y = y`` the discrete equations are
+
+    ``Σ_T ∫ DW[v] - Σ_e ∫ {M(y)}:([[d_n v]] n n) + Σ_e ∫ σ D/h_e [[d_n y]].[[d_n v]] = 0``:
+
+elementwise integration by parts of the first term produces exactly ``+Σ_e ∫ {M}:([[d_n v]] n n)``
+for a smooth y, so the exact solution satisfies them (consistency, Galerkin orthogonality) for
+every σ. This is the *incomplete* interior-penalty form (IIPG-type: the symmetrising term
+``-∫{δM[v]}:([[d_n y]] n n)``, which vanishes on smooth y, is left out). Why not the symmetric form
+(the full ``ufl.derivative`` of ``-∫{M(y)}:...``)? Its Hessian needs third derivatives of W on
+facets: FFCx produced a 5.4 MB C kernel for the *residual* alone, which took 8 min to compile
+even at -O0 (measured). With the lag, every inner problem is still a pure minimisation whose
+residual and Hessian are ``ufl.derivative`` of one energy (the lagged term is linear in y).
+``W`` is a quadratic polynomial in ``L`` (``H``, ``a1hat``, ``grad J`` linear, ``K`` quadratic),
+so ``M_aij n_i n_j = (W(L + e_a n n) − W(L − e_a n n))/2`` exactly: no symbolic ``ufl.diff``.
+Expected rates for P_k: broken-H^2 error O(mesh^{k-1}); the penalty-only variant
+(``curvature="penalty"``: no consistency term) is inconsistent and kept only as a baseline.
+
+The constraint det C = 1 (the paper's model) — augmented Lagrangian
+---------------------------------------------------------------------
+Outer loop k: minimise ``E_h + \int λ_k g + (κ/2) \int g^2``, ``g = det C - 1``, with the shared
+inertia-controlled Newton (every inner problem is a pure minimisation: 0 negative pivots expected,
+the stability certificate keeps its meaning), then ``λ_{k+1} = λ_k + κ P_Q g`` with P_Q the L2
+projection onto the multiplier space Q (DG0 by default: P2–P0 is an inf-sup stable pair for
+2D incompressibility). At the fixed point ``P_Q g = 0``: the discrete constraint
+``\int_T (det C - 1) = 0`` on every cell holds to the AL tolerance, while ``(κ/2)||g - P_Q g||^2``
+remains as a consistent stabilisation (it vanishes on the exact solution). A pure penalty would
+leave ``g = O(1/κ)``; a saddle-point u–p Newton could not reach the curved branch
+(feasibility-facts.md).
+
+Rigid motions: a 3-2-1 point support (point A: 3 components; B: the 2 components normal to the
+start chord AB; C: the component normal to the start plane ABC); the constrained values are those
+of A, so every rigid placement of every shape is admissible and the support exerts no force on a
+self-equilibrated sheet (statically determinate).
+
+Symmetry breaking: :func:`perturbation` — a smooth out-of-plane field ``ε Σ a_ij P_i(ξ) P_j(η)``
+(Legendre polynomials up to total degree 3 on the bounding box, coefficients from a seeded
+``numpy.random.default_rng``): mesh- and rank-independent, reproducible.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Callable, Sequence
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc
+import dolfinx.mesh
+import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from forms import energies
+from forms import sheet as kin
+from solver import compat
+from solver.mpiutils import allmax, assemble_scalar, print0
+from solver.newton import InertiaNewton, NewtonError, NewtonOptions, NewtonResult
+
+#: model names of the CLI/demo → (energies model, constrained?, bending?)
+MODELS = {
+    "blended": (energies.AREA_PRESERVING, True, True),
+    "blended-free": (energies.FREE_THICKNESS, False, True),
+    "stretch": (energies.AREA_PRESERVING, True, False),
+    "stretch-free": (energies.FREE_THICKNESS, False, False),
+}
+
+
+class Sheet2DError(ValueError):
+    """Bad input to the 2D solver (the message names the problem)."""
+
+
+@dataclasses.dataclass
+class Sheet2DOptions:
+    """Parameters of a 2D sheet problem (defaults: see benchmarks/bench_sheet2d.py)."""
+
+    model: str = "blended"  #: a key of :data:`MODELS`
+    h: float = 0.01  #: half-thickness (spec scaling: the sheet is 2h thick)
+    s0: float = 0.5
+    s: float = 1.0
+    degree: int = 2  #: Lagrange degree of y (2 or 3)
+    curvature: str = "c0ip"  #: "c0ip" (consistent, default) or "penalty" (baseline)
+    penalty: float | None = None  #: σ (dimensionless); None: 8 (P2), 8·(k/2)^2 (Pk) — see benchmark
+    quadrature_degree: int | None = None  #: cells and facets; None: 2k (explicit, see benchmark)
+    director: str = "ribbon"  #: "ribbon" or "uniform"
+    director_angle: float = 0.0
+    al_kappa: float = 10.0  #: AL penalty relative to the membrane stiffness 2h
+    al_tol: float = 1e-9  #: on max_T |P_Q g| (the discrete constraint), absolute
+    al_max: int = 40  #: outer loops (AL updates and moment lagging)
+    lag_tol: float = 1e-9  #: outer-loop tolerance on the lagged state's change (relative)
+    multiplier: tuple = ("DG", 0)  #: multiplier space Q of the AL
+    prefix: str = "sheet2d_"  #: PETSc options prefix (unique per problem)
+    newton: NewtonOptions | None = None
+
+    def validate(self) -> None:
+        """Raise :class:`Sheet2DError` naming the first bad parameter."""
+        if self.model not in MODELS:
+            raise Sheet2DError(f"model must be one of {sorted(MODELS)}, got {self.model!r}")
+        if not (self.h > 0 and np.isfinite(self.h)):
+            raise Sheet2DError(f"the half-thickness h must be positive, got h = {self.h}")
+        if not self.s0 > -1:
+            raise Sheet2DError(f"s0 must be > -1 (chain step-length ratio r0 = s0 + 1 > 0), got s0 = {self.s0}")
+        if not self.s > -1:
+            raise Sheet2DError(f"s must be > -1, got s = {self.s}")
+        if self.degree not in (2, 3, 4):
+            raise Sheet2DError(f"degree must be 2, 3 or 4 (C0-IP needs k >= 2), got {self.degree}")
+        if self.curvature not in ("c0ip", "penalty"):
+            raise Sheet2DError(f"curvature must be 'c0ip' or 'penalty', got {self.curvature!r}")
+        if self.director not in ("ribbon", "uniform"):
+            raise Sheet2DError(f"director must be 'ribbon' or 'uniform', got {self.director!r}")
+        if self.al_kappa <= 0:
+            raise Sheet2DError(f"al_kappa must be positive, got {self.al_kappa}")
+
+
+def check_mesh(msh) -> None:
+    """Raise :class:`Sheet2DError` unless ``msh`` is a usable 2D triangle mesh of a flat domain."""
+    if msh.topology.dim != 2:
+        raise Sheet2DError(f"the 2D solver needs a 2D mesh of the flat reference domain, got tdim = {msh.topology.dim}")
+    name = compat._cell_name(msh)
+    if "triangle" not in str(name):
+        raise Sheet2DError(f"the 2D solver needs a triangle mesh, got {name}")
+    if compat.mesh_cell_count(msh) == 0:
+        raise Sheet2DError("the mesh has no cells")
+    x = msh.geometry.x
+    if x.shape[1] > 2 and msh.comm.allreduce(float(np.abs(x[:, 2]).max(initial=0.0)), op=MPI.MAX) > 1e-12:
+        raise Sheet2DError("the reference mesh must lie in the plane z = 0 (pose the problem on the flat S)")
+    # degenerate (zero-area) cells make C^{-1} and the penalty's 1/h_e blow up
+    V0 = compat.function_space(msh, "DG", 0)
+    one = dolfinx.fem.Function(V0)
+    area = compat.form(ufl.TestFunction(V0) * ufl.dx(domain=msh))
+    a = dolfinx.fem.petsc.assemble_vector(area)
+    amin = msh.comm.allreduce(float(a.array.min(initial=np.inf)), op=MPI.MIN)
+    atot = msh.comm.allreduce(float(a.array.sum()), op=MPI.SUM)
+    a.destroy()
+    del one
+    ncell = compat.mesh_cell_count(msh)
+    if not amin > 1e-10 * atot / ncell:
+        raise Sheet2DError(f"the mesh has degenerate cells (smallest area {amin:.3e}, mean {atot / ncell:.3e})")
+
+
+def perturbation(x: np.ndarray, amplitude: float, seed: int, bbox: tuple[float, float, float, float]) -> np.ndarray:
+    """The documented symmetry-breaking field ``ε Σ_{i+j<=3} a_ij P_i(ξ) P_j(η)`` (out of plane).
+
+    ``ξ, η ∈ [-1, 1]`` map the bounding box ``(x0, x1, y0, y1)``; ``a_ij ~ N(0, 1)`` from
+    ``numpy.random.default_rng(seed)``, normalised so that the field's sup over the box ≤ ε.
+    """
+    from numpy.polynomial import legendre
+
+    rng = np.random.default_rng(seed)
+    x0, x1, y0, y1 = bbox
+    xi = 2 * (x[0] - x0) / (x1 - x0) - 1
+    eta = 2 * (x[1] - y0) / (y1 - y0) - 1
+    out = np.zeros_like(xi)
+    total = 0.0
+    for i in range(4):
+        for j in range(4 - i):
+            a = rng.standard_normal()
+            ci = np.zeros(i + 1)
+            ci[i] = 1.0
+            cj = np.zeros(j + 1)
+            cj[j] = 1.0
+            out += a * legendre.legval(xi, ci) * legendre.legval(eta, cj)
+            total += abs(a)  # |P_n| <= 1 on [-1, 1]
+    return amplitude * out / total
+
+
+class Sheet2D:
+    """A 2D blended-sheet problem on a flat triangle mesh of S.
+
+    Args:
+        msh: 2D triangle mesh of the reference domain S (in the plane z = 0).
+        opts: :class:`Sheet2DOptions`.
+        clamp: optional clamped boundary ``(facet_tags, tag, g)``: position and slope of y are
+            prescribed by the UFL 3-vector ``g(x)`` there (positions strongly, slopes by the
+            C0-IP/Nitsche boundary terms). Used by the cylinder convergence test.
+        support: three reference points (A, B, C) of the 3-2-1 support, or None (no support:
+            a clamp, or the caller's own bcs, must remove rigid motions).
+    """
+
+    def __init__(self, msh, opts: Sheet2DOptions, clamp: tuple | None = None,
+                 support: Sequence[Sequence[float]] | None = None) -> None:
+        opts.validate()
+        check_mesh(msh)
+        self.msh, self.opts, self.comm = msh, opts, msh.comm
+        t0 = time.perf_counter()
+        k = opts.degree
+        self.qdeg = opts.quadrature_degree or 2 * k
+        sigma = opts.penalty if opts.penalty is not None else 8.0 * (k / 2.0) ** 2
+        self.V = compat.function_space(msh, "Lagrange", k, (3,))
+        self.y = dolfinx.fem.Function(self.V, name="y")
+        self.x = ufl.SpatialCoordinate(msh)
+        em, self.constrained, self.bending = MODELS[opts.model]
+        self.energy_model = em
+        # every parameter that may change is a Constant (no recompilation, continuation in s or h)
+        c = lambda v: dolfinx.fem.Constant(msh, PETSc.ScalarType(v))  # noqa: E731
+        self.h, self.s0, self.s = c(opts.h), c(opts.s0), c(opts.s)
+        self.sigma, self.kappa = c(sigma), c(opts.al_kappa)
+        self.m = kin.director_ufl(opts.director, self.x, opts.director_angle)
+        dx = ufl.dx(domain=msh, metadata={"quadrature_degree": self.qdeg})
+        dS = ufl.dS(domain=msh, metadata={"quadrature_degree": self.qdeg})
+        self.dx = dx
+
+        G = ufl.grad(self.y)
+        L = ufl.grad(G)
+        W = self.density(G, L)
+        E = W["total"] * dx
+        self.y_lag = dolfinx.fem.Function(self.V, name="y_lagged")
+        if self.bending:
+            n = ufl.FacetNormal(msh)
+            he = ufl.avg(ufl.CellDiameter(msh))
+            Dbar = (16.0 / 3.0) * self.h ** 3
+            jn = ufl.dot(ufl.jump(G), n("+"))  # [[d_n y]] (3-vector); tangential parts are continuous
+            if opts.curvature == "c0ip":
+                # consistency term -{M(y_lag)}:([[d_n y]] n n): moment lagged (see the module doc)
+                tp = self.moment_nn(ufl.grad(self.y_lag)("+"), ufl.grad(ufl.grad(self.y_lag))("+"), n("+"))
+                tm = self.moment_nn(ufl.grad(self.y_lag)("-"), ufl.grad(ufl.grad(self.y_lag))("-"), n("+"))
+                E += -0.5 * ufl.dot(tp + tm, jn) * dS
+            E += 0.5 * self.sigma * Dbar / he * ufl.dot(jn, jn) * dS
+            if clamp is not None:
+                ftags, tag, g = clamp
+                ds = ufl.ds(domain=msh, subdomain_data=ftags, subdomain_id=tag,
+                            metadata={"quadrature_degree": self.qdeg})
+                hb = ufl.CellDiameter(msh)
+                jb = ufl.dot(G - ufl.grad(g), n)
+                if opts.curvature == "c0ip":
+                    tb = self.moment_nn(ufl.grad(self.y_lag), ufl.grad(ufl.grad(self.y_lag)), n)
+                    E += -ufl.dot(tb, jb) * ds
+                E += 0.5 * self.sigma * Dbar / hb * ufl.dot(jb, jb) * ds
+        self.E_physical = E
+        self.g = ufl.det(kin.stretch_tensor(G)) - 1.0
+        if self.constrained:
+            Q = compat.function_space(msh, opts.multiplier[0], opts.multiplier[1])
+            self.Q = Q
+            self.lam = dolfinx.fem.Function(Q, name="lambda")
+            E_al = E + (self.lam * self.g + 0.5 * self.kappa * 2 * self.h * self.g ** 2) * dx
+            q, p = ufl.TestFunction(Q), ufl.TrialFunction(Q)
+            self._gproj_rhs = compat.form(self.g * q * dx)
+            self._mass_Q = compat.form(p * q * ufl.dx(domain=msh))
+            Mq = dolfinx.fem.petsc.assemble_matrix(self._mass_Q)
+            Mq.assemble()
+            self._gproj = dolfinx.fem.Function(Q)
+            self._ksp_Q = PETSc.KSP().create(self.comm)
+            self._ksp_Q.setOperators(Mq)
+            self._ksp_Q.setType("cg")
+            self._ksp_Q.getPC().setType("jacobi")
+            self._ksp_Q.setTolerances(rtol=1e-14, atol=1e-300)
+            self._Mq = Mq
+        else:
+            E_al = E
+        self.E_total = E_al
+        # bcs: clamp positions strongly; 3-2-1 support
+        self.bcs: list = []
+        if clamp is not None:
+            ftags, tag, g = clamp
+            gfun = dolfinx.fem.Function(self.V)
+            compat.interpolate(gfun, g)
+            msh.topology.create_connectivity(1, 2)
+            dofs = dolfinx.fem.locate_dofs_topological(self.V, 1, ftags.find(tag))
+            self.bcs.append(dolfinx.fem.dirichletbc(gfun, dofs))
+            self._gfun = gfun
+        self.support_points = support
+        self.timings = {"setup": time.perf_counter() - t0}
+        self._forms()
+
+    # ------------------------------------------------------------------ model
+    def density(self, G, L) -> dict:
+        """Energy density terms at (G, L) = (grad y, grad grad y): stretching, bending, total."""
+        C, H, K, a1hat = kin.curvatures(G, L, self.m)
+        em = self.energy_model
+        f1 = energies.stretching_density_f1(C, self.m, self.s0, self.s, model=em)
+        out = {"stretching": self.h * f1, "C": C, "H": H, "K": K, "a1hat": a1hat}
+        if self.bending:
+            gradJ = None
+            if em == energies.FREE_THICKNESS:
+                gradJ = self.grad_area_stretch(G, L)
+            f3 = energies.bending_density_f3(C, self.m, H, K, a1hat, self.s0, self.s, model=em, gradJ=gradJ)
+            out["bending"] = self.h ** 3 * f3
+            out["total"] = out["stretching"] + out["bending"]
+        else:
+            out["bending"] = 0 * self.h
+            out["total"] = out["stretching"]
+        return out
+
+    def bending_density(self, G, L):
+        """``h^3 f3`` at (G, L) (the only part of the density that depends on L)."""
+        C, H, K, a1hat = kin.curvatures(G, L, self.m)
+        em = self.energy_model
+        gradJ = self.grad_area_stretch(G, L) if em == energies.FREE_THICKNESS else None
+        return self.h ** 3 * energies.bending_density_f3(C, self.m, H, K, a1hat, self.s0, self.s,
+                                                         model=em, gradJ=gradJ)
+
+    def moment_nn(self, G, L, n):
+        """``t_a = M_aij n_i n_j`` with ``M = dW/dL``: since W is quadratic in L,
+        ``t_a = (W(L + e_a n n) - W(L - e_a n n))/2`` exactly (no symbolic differentiation)."""
+        comps = []
+        for a in range(3):
+            ea = ufl.as_vector([1.0 if c == a else 0.0 for c in range(3)])
+            i, j, k = ufl.indices(3)
+            D = ufl.as_tensor(ea[i] * n[j] * n[k], (i, j, k))
+            comps.append((self.bending_density(G, L + D) - self.bending_density(G, L - D)) / 2)
+        return ufl.as_vector(comps)
+
+    @staticmethod
+    def grad_area_stretch(G, L):
+        """``grad J`` with ``J = |y_,1 x y_,2|``: ``d_k J = nu . (y_,1k x y_,2 + y_,1 x y_,2k)``."""
+        g1 = ufl.as_vector([G[a, 0] for a in range(3)])
+        g2 = ufl.as_vector([G[a, 1] for a in range(3)])
+        nu = kin.unit_normal(G)
+        comps = []
+        for kk in range(2):
+            l1 = ufl.as_vector([L[a, 0, kk] for a in range(3)])
+            l2 = ufl.as_vector([L[a, 1, kk] for a in range(3)])
+            comps.append(ufl.dot(nu, ufl.cross(l1, g2) + ufl.cross(g1, l2)))
+        return ufl.as_vector(comps)
+
+    def _forms(self) -> None:
+        t0 = time.perf_counter()
+        o = self.newton_options()
+        G = ufl.grad(self.y)
+        W = self.density(G, ufl.grad(G))
+        self._E_parts = {name: compat.form(W[name] * self.dx) for name in ("stretching", "bending")}
+        self._E_phys = compat.form(self.E_physical)
+        self._g_l2 = compat.form(self.g ** 2 * self.dx)
+        self._newton: InertiaNewton | None = None
+        self._newton_opts = o
+        self.timings["compile_aux"] = time.perf_counter() - t0
+
+    def newton_options(self) -> NewtonOptions:
+        o = dataclasses.replace(self.opts.newton) if self.opts.newton else NewtonOptions()
+        o.prefix = self.opts.prefix
+        return o
+
+    @property
+    def newton(self) -> InertiaNewton:
+        """The shared Newton on the (augmented) energy, compiled on first use."""
+        if self._newton is None:
+            t0 = time.perf_counter()
+            self._newton = InertiaNewton(self.E_total, self.y, self.bcs, options=self._newton_opts)
+            self.timings["compile"] = time.perf_counter() - t0
+        return self._newton
+
+    # ------------------------------------------------------------------ start and support
+    def set_start(self, f: Callable[[np.ndarray], np.ndarray], perturb: float = 0.0, seed: int = 2026) -> None:
+        """Interpolate the start ``f(x) -> (3, N)`` plus the seeded out-of-plane perturbation.
+
+        With a 3-2-1 support, the start is first moved rigidly so that the chord AB is along an
+        axis and the plane ABC normal to another (so the support's components are axis-aligned),
+        and then the support's bcs are built from it.
+        """
+        xg = self.msh.geometry.x
+        bbox = (self.comm.allreduce(float(xg[:, 0].min()), op=MPI.MIN), self.comm.allreduce(float(xg[:, 0].max()), op=MPI.MAX),
+                self.comm.allreduce(float(xg[:, 1].min()), op=MPI.MIN), self.comm.allreduce(float(xg[:, 1].max()), op=MPI.MAX))
+        Rot, t = np.eye(3), np.zeros(3)
+        if self.support_points is not None:
+            P = np.array([[p[0], p[1], 0.0] for p in self.support_points]).T
+            Y = np.asarray(f(P), dtype=float)  # (3, 3): columns A, B, C
+            e1 = Y[:, 1] - Y[:, 0]
+            e1 /= np.linalg.norm(e1)
+            e3 = np.cross(e1, Y[:, 2] - Y[:, 0])
+            if np.linalg.norm(e3) < 1e-8:
+                raise Sheet2DError("the 3-2-1 support points are collinear in the start configuration")
+            e3 /= np.linalg.norm(e3)
+            e2 = np.cross(e3, e1)
+            # rows: where e1 → e_Y, e2 → -e_X, e3 → e_Z (keeps a flat start (x, y, 0) with AB ∥ y unrotated)
+            Rot = np.array([-e2, e1, e3])
+            t = -Rot @ Y[:, 0] + np.array([P[0, 0], P[1, 0], 0.0])
+
+        def start(x):
+            val = Rot @ np.asarray(f(x), dtype=float) + t[:, None]
+            if perturb:
+                val[2] += perturbation(x, perturb, seed, bbox)
+            return val
+
+        self.y.interpolate(start)
+        self.y.x.scatter_forward()
+        if self.support_points is not None:
+            A0 = start(np.array([[p] for p in self.support_points[0]] + [[0.0]]))[:, 0]
+            self._support_bcs(A0)
+        self._start = start
+
+    def _support_bcs(self, A0: np.ndarray) -> None:
+        """3-2-1 support: A all of (X, Y, Z); B: X and Z (the chord AB is along Y); C: Z."""
+        if self._newton is not None:
+            raise RuntimeError("set the start (and the support) before the first solve")
+        fixed = [(0, (0, 1, 2)), (1, (0, 2)), (2, (2,))]
+        self.bcs = [bc for bc in self.bcs if not getattr(bc, "_nb_support", False)]
+        for ip, comps in fixed:
+            px, py = self.support_points[ip]
+            for ci in comps:
+                Vi, _ = compat.collapse(self.V.sub(ci))
+                dofs = dolfinx.fem.locate_dofs_geometrical(
+                    (self.V.sub(ci), Vi), lambda x, px=px, py=py: np.isclose(x[0], px) & np.isclose(x[1], py))
+                n = self.comm.allreduce(len(dofs[1]), op=MPI.SUM)
+                if n == 0:
+                    raise Sheet2DError(f"3-2-1 support point ({px}, {py}) is not a mesh vertex")
+                val = dolfinx.fem.Function(Vi)
+                val.x.array[:] = A0[ci]
+                bc = dolfinx.fem.dirichletbc(val, dofs, self.V.sub(ci))
+                self.bcs.append(bc)
+
+    # ------------------------------------------------------------------ solving
+    def constraint_residual(self) -> dict:
+        """``det C - 1``: L2 norm, max over cells of |P_Q g| (the discrete constraint) and pointwise max."""
+        l2 = np.sqrt(max(assemble_scalar(self._g_l2, self.comm), 0.0))
+        out = {"l2": l2}
+        if self.constrained:
+            self._project_g()
+            out["projected_max"] = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
+        gmax = dolfinx.fem.Function(compat.function_space(self.msh, "DG", 2 * self.opts.degree - 2))
+        compat.interpolate(gmax, self.g)
+        out["max"] = allmax(float(np.abs(gmax.x.array).max(initial=0.0)), self.comm)
+        return out
+
+    def _project_g(self) -> None:
+        b = dolfinx.fem.petsc.assemble_vector(self._gproj_rhs)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self._ksp_Q.solve(b, compat.petsc_vec(self._gproj))
+        self._gproj.x.scatter_forward()
+        b.destroy()
+
+    def solve(self, label: str = "sheet2d") -> NewtonResult:
+        """Minimise: outer loop (AL multiplier update and/or lagged C0-IP moment) around the Newton.
+
+        Each outer iteration k: ``y_lag <- y``; the Newton minimises the inner energy; then
+        ``λ <- λ + κ P_Q g``. Stops when ``max|P_Q g| <= al_tol`` and the lag change
+        ``max|y - y_lag| <= lag_tol (1 + max|y|)``. Returns the last Newton result with
+        ``iterations`` summed over the outer loop; ``self.outer_history`` records every loop.
+        Raises:
+            NewtonError: the Newton failed, or the outer loop did not converge in ``al_max`` loops.
+        """
+        newton = self.newton
+        lagged = self.bending and self.opts.curvature == "c0ip"
+        total_its, hist = 0, []
+        kap = float(self.kappa.value) * 2 * float(self.h.value)
+        viol = change = 0.0
+        for k in range(self.opts.al_max):
+            if lagged:
+                self.y_lag.x.array[:] = self.y.x.array
+                self.y_lag.x.scatter_forward()
+            res = newton.solve(f"{label} outer {k}")
+            total_its += res.iterations
+            if lagged:
+                ymax = allmax(float(np.abs(self.y.x.array).max(initial=0.0)), self.comm)
+                change = allmax(float(np.abs(self.y.x.array - self.y_lag.x.array).max(initial=0.0)), self.comm) / (1 + ymax)
+            if self.constrained:
+                self._project_g()
+                viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
+            hist.append({"outer": k, "newton_iterations": res.iterations, "projected_max": viol,
+                         "lag_change": change, "energy": res.energy, "stable": res.stable})
+            print0(f"[{label}] outer {k}: {res.iterations} Newton its, max|P_Q(det C - 1)| = {viol:.3e}, "
+                   f"lag change {change:.3e}", comm=self.comm)
+            if viol <= self.opts.al_tol and change <= self.opts.lag_tol:
+                break
+            if self.constrained:
+                self.lam.x.array[:] += kap * self._gproj.x.array
+                self.lam.x.scatter_forward()
+        else:
+            raise NewtonError(f"{label}: outer loop did not converge in {self.opts.al_max} loops "
+                              f"(max|P_Q(det C - 1)| = {viol:.3e}, lag change {change:.3e})")
+        if lagged:  # evaluate the energy of the consistent functional at y_lag = y
+            self.y_lag.x.array[:] = self.y.x.array
+            self.y_lag.x.scatter_forward()
+        self.outer_history = hist
+        self.al_history = hist
+        return dataclasses.replace(res, iterations=total_its)
+
+    # ------------------------------------------------------------------ results
+    def energies(self) -> dict:
+        """Physical energy (AL terms excluded) and its stretching/bending parts (cells only)."""
+        st = assemble_scalar(self._E_parts["stretching"], self.comm)
+        be = assemble_scalar(self._E_parts["bending"], self.comm)
+        tot = assemble_scalar(self._E_phys, self.comm)
+        return {"total": tot, "stretching": st, "bending": be, "interior_penalty_terms": tot - st - be}
+
+    def num_dofs(self) -> int:
+        return self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
+
+    def destroy(self) -> None:
+        if self._newton is not None:
+            self._newton.destroy()
+        if self.constrained:
+            self._ksp_Q.destroy()
+            self._Mq.destroy()
+
+
+# ====================================================================== diagnostics and the ribbon
+def field_expressions(P: Sheet2D, lambda1: float | None = None) -> dict:
+    """UFL expressions of the output fields: H, K, a1hat, principal curvatures, the director
+    angle φ to the first principal direction (eq. n_representation, |φ| ∈ [0, π/2]), the
+    densities, det C − 1 and (if ``lambda1`` is given) the theorema-egregium K of the director."""
+    G = ufl.grad(P.y)
+    L = ufl.grad(G)
+    W = P.density(G, L)
+    C, H, K, a1hat = W["C"], W["H"], W["K"], W["a1hat"]
+    k1, k2 = kin.principal_curvatures(H, K)
+    # principal direction (reference) of the shape operator X = -C^{-1} b for k1, then pushed forward
+    X = -ufl.dot(ufl.inv(C), kin.second_fundamental_form(G, L))
+    v = ufl.as_vector([X[0, 1], k1 - X[0, 0]])
+    v_alt = ufl.as_vector([k1 - X[1, 1], X[1, 0]])
+    v = ufl.conditional(ufl.gt(ufl.dot(v, v), ufl.dot(v_alt, v_alt)), v, v_alt)
+    tau1 = ufl.dot(G, v)
+    nvec = ufl.dot(G, P.m)
+    cosphi = abs(ufl.dot(tau1, nvec)) / ufl.sqrt(ufl.dot(tau1, tau1) * ufl.dot(nvec, nvec) + 1e-300)
+    phi = ufl.acos(ufl.min_value(cosphi, 1.0))
+    out = {"H": H, "K": K, "a1hat": a1hat, "kappa1": k1, "kappa2": k2, "phi": phi,
+           "tau1": tau1 / ufl.sqrt(ufl.dot(tau1, tau1) + 1e-300),
+           "f_stretching": W["stretching"], "f_bending": W["bending"], "detC_minus_1": ufl.det(C) - 1.0}
+    if lambda1 is not None:
+        out["K_egregium"] = kin.theorema_egregium_K(P.m, lambda1)
+    return out
+
+
+def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float = 0.0) -> dict:
+    """``||K_h - K_eg||_L2 / ||K_eg||_L2`` and the max of |K_h − K_eg| at DG0 points (cell midpoints),
+    optionally over ``y < 1 - exclude_top`` only (the director is singular at the top edge)."""
+    f = field_expressions(P, lambda1)
+    chi = ufl.conditional(ufl.lt(P.x[1], 1.0 - exclude_top), 1.0, 0.0) if exclude_top > 0 else 1.0
+    d = f["K"] - f["K_egregium"]
+    dx = P.dx
+    num = assemble_scalar(compat.form(chi * d * d * dx), P.comm)
+    den = assemble_scalar(compat.form(chi * f["K_egregium"] ** 2 * dx), P.comm)
+    V0 = compat.function_space(P.msh, "DG", 0)
+    w = dolfinx.fem.Function(V0)
+    compat.interpolate(w, chi * d)
+    return {"l2_relative": float(np.sqrt(num / den)), "max_cell_midpoint": allmax(float(np.abs(w.x.array).max(initial=0.0)), P.comm),
+            "K_egregium_mean": float(assemble_scalar(compat.form(chi * f["K_egregium"] * dx), P.comm) /
+                                     assemble_scalar(compat.form(chi * dx(domain=P.msh)), P.comm)),
+            "K_h_mean": float(assemble_scalar(compat.form(chi * f["K"] * dx), P.comm) /
+                              assemble_scalar(compat.form(chi * dx(domain=P.msh)), P.comm))}
+
+
+def ribbon_mesh(comm, ell: float, nx: int, ny: int):
+    """The ribbon rectangle [0, ell] x [0, 1] (nx even, so that x = ell/2 is a vertex column)."""
+    if nx % 2:
+        raise Sheet2DError(f"nx must be even (the 3-2-1 support uses the vertex column x = ell/2), got {nx}")
+    return dolfinx.mesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([ell, 1.0])], [nx, ny],
+                                         dolfinx.mesh.CellType.triangle)
+
+
+def ribbon_support(ell: float) -> list[tuple[float, float]]:
+    """3-2-1 support of the ribbon: A = (ell/2, 0), B = (ell/2, 1) (chord across the width, in the
+    mirror plane of the solution), C = (0, 0)."""
+    return [(ell / 2, 0.0), (ell / 2, 1.0), (0.0, 0.0)]
+
+
+def shape_diagnostics(P: Sheet2D, reference=None) -> dict:
+    """Midsurface vertices (gathered on rank 0), sphere fit, end gap, and (given an analytic
+    :class:`forms.ribbon.SphereRibbon`) the shape error after rigid alignment."""
+    from solver import diagnostics, output
+
+    ref_xy, def_xyz = output.vertex_values(P.y)
+    ref_xy = output.gather_rows(ref_xy, P.comm)
+    def_xyz = output.gather_rows(def_xyz, P.comm)
+    out: dict = {}
+    if P.comm.rank == 0:
+        # vertices shared by ranks appear once per owner: P1 dofs are owned once, so no duplicates
+        fit = diagnostics.fit_sphere(def_xyz)
+        out["midsurface"] = {"sphere_radius": fit["radius"], "sphere_center": fit["center"],
+                             "sphere_rms": fit["rms"], "sphere_max_dev": fit["max_dev"]}
+        xs = ref_xy[:, 0]
+        try:
+            out["midsurface"]["end_gap"] = diagnostics.end_gap(ref_xy, def_xyz, float(xs.min()), float(xs.max()))
+        except Exception as err:  # pragma: no cover - diagnostics only
+            out["midsurface"]["end_gap"] = None
+            out["midsurface"]["end_gap_error"] = str(err)
+        if reference is not None:
+            exact = reference.shape(ref_xy[:, 0], ref_xy[:, 1])
+            al = diagnostics.rigid_align(def_xyz, exact)
+            out["shape_error"] = {"rms": al["rms"], "max": al["max"]}
+    out = P.comm.bcast(out, root=0)
+    return {"ref_xy": ref_xy, "def_xyz": def_xyz, **out}
+
+
+def run_ribbon(opts: Sheet2DOptions, nx: int, ny: int, outdir=None, start: str = "sphere",
+               perturb: float = 1e-3, seed: int = 2026, continuation_step: float = 0.125,
+               write_fields: bool = True, color_by: str = "K", comm=MPI.COMM_WORLD) -> dict:
+    """Solve the sphere ribbon (Sec. VI) with the 2D model and write the spec's outputs.
+
+    Args:
+        opts: model, h, s0, s, discretisation.
+        nx, ny: cells along the length ell and the width 1 (nx even).
+        outdir: output folder (summary.json, midsurface.csv, fields.xdmf, PNG), None: no files.
+        start: "sphere" — the analytic zone of the model at the target s (rigidly placed for the
+            support) plus the perturbation; "flat" — the stress-free flat sheet at s = s0 plus
+            the perturbation, then continuation in s to the target (solver.continuation).
+        perturb, seed: amplitude and seed of :func:`perturbation` (symmetry breaking).
+        continuation_step: first step in s of the flat start.
+        write_fields: write the XDMF fields and the PNG (needs outdir).
+        color_by: field colouring the PNG ("K", "H", "phi", "detC_minus_1", ...).
+    Returns:
+        The summary dict (also written to ``outdir/summary.json``).
+    """
+    from pathlib import Path
+
+    from forms.ribbon import SphereRibbon
+    from solver import continuation as cont
+    from solver import output
+
+    from solver.mpiutils import Timer
+
+    timer = Timer()
+    em = MODELS[opts.model][0]
+    ref = SphereRibbon(opts.s0, opts.s, model=em)
+    with timer("mesh"):
+        msh = ribbon_mesh(comm, ref.ell, nx, ny)
+    with timer("compile"):
+        P = Sheet2D(msh, opts, support=ribbon_support(ref.ell))
+    print0(f"[ribbon2d] model {opts.model}, h = {opts.h}, s0 = {opts.s0} -> s = {opts.s}, P{opts.degree}, "
+           f"{nx}x{ny} cells, {P.num_dofs()} dofs, start {start}", comm=comm)
+    if start == "sphere":
+        P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=perturb, seed=seed)
+    elif start == "flat":
+        P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=perturb, seed=seed)
+    else:
+        raise Sheet2DError(f"start must be 'sphere' or 'flat', got {start!r}")
+    steps: list = []
+    with timer("solve"):
+        _ = P.newton  # compile the Newton's forms under "solve"'s clock? no: account separately
+    timer.phases["compile"] = timer.phases.get("compile", 0.0) + P.timings.get("compile", 0.0)
+    timer.phases["solve"] -= P.timings.get("compile", 0.0)
+    t_solve = time.perf_counter()
+    converged = True
+    if start == "sphere":
+        res = P.solve("ribbon2d")
+        steps = [{"s": opts.s, "newton_iterations": res.iterations, "stable": res.stable}]
+    else:
+        P.s.value = opts.s0
+        state = [P.y] + ([P.lam] if P.constrained else [])
+        results: list = []
+
+        def step():
+            r = P.solve(f"ribbon2d s={float(P.s.value):.4g}")
+            results.append(r)
+            return r
+
+        def on_success(value, r):
+            if outdir is not None:
+                output.save_state(outdir, msh, [P.y], ["y"], {"s": value, "h": opts.h, "model": opts.model}, comm=comm)
+
+        st = cont.continuation(step, P.s, opts.s, state=state, step=continuation_step,
+                               on_success=on_success, label="ribbon2d-s", comm=comm)
+        steps = [{"s": x.value, "newton_iterations": x.iterations, "stable": x.stable} for x in st]
+        res = results[-1]
+    wall_solve = time.perf_counter() - t_solve
+    timer.phases["solve"] = timer.phases.get("solve", 0.0) + wall_solve
+    with timer("output"):
+        en = P.energies()
+        cons = P.constraint_residual()
+        shp = shape_diagnostics(P, ref)
+        eg = egregium_norms(P, ref.lambda1)
+        eg_interior = egregium_norms(P, ref.lambda1, exclude_top=0.1)
+        E_ref = ref.energy(opts.h)
+        summary = {
+            "scene": {"name": "sphere_ribbon", "s0": opts.s0, "s": opts.s, "ell": ref.ell, "width": 1.0,
+                      "nx": nx, "ny": ny, "start": start, "perturbation": {"amplitude": perturb, "seed": seed},
+                      "options": {k: v for k, v in dataclasses.asdict(opts).items() if k != "newton"}},
+            "model": f"2d-{opts.model}", "h": opts.h, "s0": opts.s0, "s": opts.s,
+            "dofs": {"y": P.num_dofs(), **({"lambda": P.Q.dofmap.index_map.size_global} if P.constrained else {})},
+            "continuation_steps": len(steps), "newton_iterations": {"total": int(sum(x["newton_iterations"] for x in steps)),
+                                                                    "per_step": steps},
+            "augmented_lagrangian": getattr(P, "al_history", []),
+            "converged": converged, "stable": res.stable, "negative_eigenvalues": res.negative_eigenvalues,
+            "energy": en, "constraint_residual": cons,
+            "midsurface": shp.get("midsurface", {}),
+            "theorema_egregium": {"all": eg, "y<0.9": eg_interior},
+            "reference": {"ribbon": ref.summary(), "energy": E_ref,
+                          "errors": {"shape_rms": shp.get("shape_error", {}).get("rms"),
+                                     "shape_max": shp.get("shape_error", {}).get("max"),
+                                     "radius_rel": shp["midsurface"]["sphere_radius"] / ref.R - 1 if "midsurface" in shp else None,
+                                     "stretching_rel": en["stretching"] / E_ref["stretching"] - 1,
+                                     "bending_rel": en["bending"] / E_ref["bending"] - 1,
+                                     "total_rel": en["total"] / E_ref["total"] - 1}},
+            "newton_timings": P.newton.timings,
+            "files": {},
+        }
+        if outdir is not None:
+            outdir = Path(outdir)
+            output.write_midsurface_csv(outdir, shp["ref_xy"], shp["def_xyz"], comm=comm, gathered=True)
+            summary["files"]["midsurface"] = "midsurface.csv"
+            if write_fields:
+                f = field_expressions(P, ref.lambda1)
+                names = ["y", "H", "K", "K_egregium", "a1hat", "kappa1", "kappa2", "phi", "tau1",
+                         "f_stretching", "f_bending", "detC_minus_1"]
+                output.write_xdmf(outdir / "fields.xdmf", msh, [P.y - ufl.as_vector([P.x[0], P.x[1], 0.0])]
+                                  + [f[n] for n in names[1:]], ["displacement"] + names[1:])
+                summary["files"]["fields"] = "fields.xdmf"
+                summary["files"]["fields_h5"] = "fields.h5"
+                V1 = compat.function_space(msh, "Lagrange", 1)
+                w = dolfinx.fem.Function(V1)
+                compat.interpolate(w, f[color_by])
+                nown = V1.dofmap.index_map.size_local
+                vals = output.gather_rows(w.x.array[:nown].copy(), comm)
+                _, xyz = output.vertex_values(P.y)
+                # vertex_values orders by P1 dofs, the same order as w's owned dofs
+                output.plot_midsurface_png(outdir / "ribbon.png", shp["ref_xy"], shp["def_xyz"], vals,
+                                           label=color_by, title=f"2D {opts.model}, h = {opts.h}: {color_by}", comm=comm)
+                summary["files"]["png"] = "ribbon.png"
+    summary["wall_time_s"] = {k: allmax(v, comm) for k, v in timer.summary().items()}
+    if outdir is not None:
+        output.write_summary(outdir, summary, comm=comm)
+    P.destroy()
+    return summary
+
+
+# ====================================================================== verification: clamped cylinder
+def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curvature: str = "c0ip",
+                     h: float = 0.05, radius: float = 1.0, length: float = 1.5, width: float = 0.5,
+                     al_kappa: float = 1000.0, quadrature_degree: int | None = None,
+                     prefix: str = "cyl2d_", comm=MPI.COMM_WORLD) -> dict:
+    """An isotropic strip (s = s0 = 0, uniform m = e_x) clamped on its whole boundary to the
+    cylinder ``g(x, y) = (ρ sin(x/ρ), y, ρ(1 - cos(x/ρ)))`` (positions and slopes).
+
+    Exact solution: ``y = g`` with a constant multiplier. Why: g is an isometry (C = I, so
+    det C = 1 and, s = 0, the stretching density 2(1 + tr C) is minimal on the constraint), and the
+    state is homogeneous under the cylinder's screw symmetry and reflections, so the
+    Euler–Lagrange residual of the bulk is a constant normal load, balanced by the isotropic
+    tension of a constant multiplier; the boundary data are g's own. Energy per unit area:
+    ``h f1 + h^3 f3`` with C = I, H = 1/(2ρ), K = 0, a1hat = 1/ρ (from forms.energies).
+
+    Returns errors of y − g in L2, H1 (seminorm), broken H2 (seminorm), the energy and its exact
+    value, dofs, iterations and times.
+    """
+    import dolfinx.mesh
+
+    t0 = time.perf_counter()
+    msh = dolfinx.mesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([length, width])],
+                                        [int(round(n * length / width)), n], dolfinx.mesh.CellType.triangle)
+    msh.topology.create_entities(1)
+    msh.topology.create_connectivity(1, 2)
+    facets = dolfinx.mesh.locate_entities_boundary(msh, 1, lambda x: np.full(x.shape[1], True))
+    ft = dolfinx.mesh.meshtags(msh, 1, np.sort(facets).astype(np.int32), np.full(len(facets), 1, dtype=np.int32))
+    x = ufl.SpatialCoordinate(msh)
+    g = ufl.as_vector([radius * ufl.sin(x[0] / radius), x[1], radius * (1 - ufl.cos(x[0] / radius))])
+    opts = Sheet2DOptions(model="blended", h=h, s0=0.0, s=0.0, degree=degree, director="uniform",
+                          penalty=penalty, curvature=curvature, al_kappa=al_kappa, prefix=prefix,
+                          quadrature_degree=quadrature_degree, newton=NewtonOptions(verbose=False))
+    P = Sheet2D(msh, opts, clamp=(ft, 1, g))
+    compat.interpolate(P.y, g)  # start: the interpolant of the exact map
+    t1 = time.perf_counter()
+    res = P.solve("cylinder")
+    t_solve = time.perf_counter() - t1
+    en = P.energies()
+    C = np.eye(2)
+    m = np.array([1.0, 0.0])
+    f1 = float(energies.stretching_density_f1(C, m, 0.0, 0.0))
+    f3 = float(energies.bending_density_f3(C, m, 1 / (2 * radius), 0.0, 1 / radius, 0.0, 0.0))
+    area = length * width
+    dxq = ufl.dx(domain=msh, metadata={"quadrature_degree": 2 * degree + 2})
+    e = P.y - g
+
+    def norm(expr):
+        return float(np.sqrt(assemble_scalar(compat.form(ufl.inner(expr, expr) * dxq), comm)))
+
+    out = {"n": n, "degree": degree, "penalty": float(P.sigma.value), "curvature": curvature,
+           "dofs": P.num_dofs(), "newton_iterations": res.iterations, "outer_loops": len(P.outer_history),
+           "stable": res.stable, "energy": en["total"], "energy_bending_cells": en["bending"],
+           "energy_exact": area * (h * f1 + h ** 3 * f3), "bending_exact": area * h ** 3 * f3,
+           "L2": norm(e), "H1": norm(ufl.grad(e)), "H2": norm(ufl.grad(ufl.grad(e))),
+           "constraint": P.constraint_residual(), "time_solve": t_solve, "time_total": time.perf_counter() - t0}
+    out["energy_error_rel"] = (out["energy"] - out["energy_exact"]) / out["energy_exact"]
+    P.destroy()
+    return out
