@@ -470,7 +470,7 @@ class Sheet2D:
                    f"lag change {change:.3e}", comm=self.comm)
             if viol <= self.opts.al_tol and change <= self.opts.lag_tol:
                 break
-            if self.constrained:
+            if self.constrained and viol > self.opts.al_tol:  # al_tol = inf: a pure penalty
                 self.lam.x.array[:] += kap * self._gproj.x.array
                 self.lam.x.scatter_forward()
         else:
@@ -725,7 +725,7 @@ def run_ribbon(opts: Sheet2DOptions, nx: int, ny: int, outdir=None, start: str =
 def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curvature: str = "c0ip",
                      h: float = 0.05, radius: float = 1.0, length: float = 1.5, width: float = 0.5,
                      al_kappa: float = 1000.0, quadrature_degree: int | None = None,
-                     prefix: str = "cyl2d_", comm=MPI.COMM_WORLD) -> dict:
+                     prefix: str = "cyl2d_", comm=MPI.COMM_WORLD, **extra) -> dict:
     """An isotropic strip (s = s0 = 0, uniform m = e_x) clamped on its whole boundary to the
     cylinder ``g(x, y) = (ρ sin(x/ρ), y, ρ(1 - cos(x/ρ)))`` (positions and slopes).
 
@@ -737,7 +737,7 @@ def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curv
     ``h f1 + h^3 f3`` with C = I, H = 1/(2ρ), K = 0, a1hat = 1/ρ (from forms.energies).
 
     Returns errors of y − g in L2, H1 (seminorm), broken H2 (seminorm), the energy and its exact
-    value, dofs, iterations and times.
+    value, dofs, iterations and times. ``extra``: further :class:`Sheet2DOptions` fields.
     """
     import dolfinx.mesh
 
@@ -752,7 +752,7 @@ def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curv
     g = ufl.as_vector([radius * ufl.sin(x[0] / radius), x[1], radius * (1 - ufl.cos(x[0] / radius))])
     opts = Sheet2DOptions(model="blended", h=h, s0=0.0, s=0.0, degree=degree, director="uniform",
                           penalty=penalty, curvature=curvature, al_kappa=al_kappa, prefix=prefix,
-                          quadrature_degree=quadrature_degree, newton=NewtonOptions(verbose=False))
+                          quadrature_degree=quadrature_degree, newton=NewtonOptions(verbose=False), **extra)
     P = Sheet2D(msh, opts, clamp=(ft, 1, g))
     compat.interpolate(P.y, g)  # start: the interpolant of the exact map
     t1 = time.perf_counter()

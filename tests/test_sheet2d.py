@@ -1,0 +1,156 @@
+"""The 2D reduced solver: kinematics against the analytic ribbon, C0-IP convergence on a clamped
+cylinder (exact solution), the AL constraint, 1 vs 2 ranks, and clear errors for bad input.
+
+Forms are compiled once per module (the JIT cache makes reruns cheap): every solve below uses the
+same two compiled problems (P2 cylinder, c0ip), only the mesh changes.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+import ufl
+from mpi4py import MPI
+
+from forms import directors, energies
+from forms import sheet as kin
+from forms.ribbon import SphereRibbon
+from solver import compat
+
+from helpers import run_script
+
+
+def _ribbon_mesh(nx=24, ny=6):
+    import dolfinx.mesh
+
+    ref = SphereRibbon(0.5, 1.0)
+    return ref, dolfinx.mesh.create_rectangle(MPI.COMM_WORLD, [np.array([0.0, 0.0]), np.array([ref.ell, 1.0])],
+                                              [nx, ny], dolfinx.mesh.CellType.triangle)
+
+
+def test_kinematics_on_the_analytic_ribbon():
+    """H, K, a1hat, J of the P4 interpolant of the closed-form zone (forms.ribbon, an independent
+    reference: the sphere R = lambda1/|d11|) at cell midpoints; and B = -b against
+    forms.energies.curvature_invariants (which uses grad nu)."""
+    import dolfinx.fem
+
+    ref, msh = _ribbon_mesh()
+    V = compat.function_space(msh, "Lagrange", 4, (3,))
+    y = dolfinx.fem.Function(V)
+    y.interpolate(lambda x: ref.shape(x[0], x[1]).T)
+    x = ufl.SpatialCoordinate(msh)
+    m = kin.director_ufl("ribbon", x)
+    G = ufl.grad(y)
+    C, H, K, a1 = kin.curvatures(G, ufl.grad(G), m)
+    H2, K2, a12 = energies.curvature_invariants(G, ufl.grad(kin.unit_normal(G)), m)
+    expr = ufl.as_vector([H, K, a1, ufl.det(C), H - H2, K - K2, a1 - a12])
+    W = compat.function_space(msh, "DG", 0, (7,))
+    w = dolfinx.fem.Function(W)
+    compat.interpolate(w, expr)
+    allv = w.x.array.reshape(-1, 7)
+    ymid = W.tabulate_dof_coordinates()[:, 1]
+    # The closed-form zone is itself singular at the top edge: its azimuthal shift beta(y) has
+    # beta'' ~ 1/sqrt(1 - y), so the interpolant's curvature is worst in the top row (measured
+    # 0.5 %); elsewhere P4 on 1/6-cells gives ~1e-4 (measured 8e-5).
+    for sel, tol in ((ymid < 5.0 / 6.0, 1e-3), (ymid >= 5.0 / 6.0, 2e-2)):
+        vals = allv[sel]
+        assert np.allclose(vals[:, 0], 1 / ref.R, rtol=0, atol=tol / ref.R)
+        assert np.allclose(vals[:, 1], 1 / ref.R ** 2, rtol=0, atol=2 * tol / ref.R ** 2)
+        assert np.allclose(vals[:, 2], 1 / ref.R, rtol=0, atol=tol / ref.R)
+        assert np.allclose(vals[:, 3], 1.0, atol=tol)  # C = C0, det C0 = 1
+    assert np.abs(allv[:, 4:]).max() < 1e-9  # two independent routes to the same invariants
+    # the theorema-egregium K of the director alone equals the sphere's 1/R^2 (kappa = 1)
+    Keg = kin.theorema_egregium_K(m, ref.lambda1)
+    wk = dolfinx.fem.Function(compat.function_space(msh, "DG", 0))
+    compat.interpolate(wk, Keg)
+    assert np.allclose(wk.x.array, 1 / ref.R ** 2, rtol=1e-9)
+
+
+def test_director_ufl_matches_numpy_reference():
+    import dolfinx.fem
+
+    _, msh = _ribbon_mesh(8, 8)
+    V = compat.function_space(msh, "Lagrange", 2, (2,))
+    w = dolfinx.fem.Function(V)
+    compat.interpolate(w, kin.director_ufl("ribbon", ufl.SpatialCoordinate(msh)))
+    X = V.tabulate_dof_coordinates()
+    assert np.allclose(w.x.array.reshape(-1, 2), directors.ribbon_director(X[:, 1]), rtol=0, atol=1e-7)
+    # (1e-7, not 1e-15: at y = 1 - 1e-16 from the mesh generator, sqrt(1 - y^2) = 1.5e-8 in one
+    # evaluation order and 0 in the other -- the square root amplifies round-off near the top edge)
+
+
+# ---------------------------------------------------------------------------------------- cylinder
+@pytest.fixture(scope="module")
+def cylinder_runs():
+    from solver.sheet2d import clamped_cylinder
+
+    return {n: clamped_cylinder(n, degree=2) for n in (4, 8, 16)}
+
+
+@pytest.mark.convergence
+def test_c0ip_converges_at_theoretical_rate(cylinder_runs):
+    """P2 C0-IP on the clamped cylinder: broken-H2 error O(mesh^{k-1}) = O(mesh), H1 O(mesh^2).
+
+    Measured (σ = 8): H2 6.58e-2, 1.62e-2, 7.82e-3, (3.91e-3 at n = 32): slopes → 1.0;
+    H1 2.04e-3, 1.47e-4, 3.16e-5, (7.9e-6): slopes → 2.0. Fitted over the last two meshes
+    (the first is pre-asymptotic); slope within [rate − 0.15, rate + 0.5].
+    """
+    r = cylinder_runs
+    ns = np.array([8, 16])
+    for key, rate in (("H2", 1.0), ("H1", 2.0)):
+        errs = np.array([r[n][key] for n in ns])
+        slope = np.polyfit(np.log(1.0 / ns), np.log(errs), 1)[0]
+        # the theory is a lower bound on the rate (measured 1.05 and 2.22 at this pair)
+        assert rate - 0.15 < slope < rate + 0.5, (key, slope, errs)
+    # energy: exact 0.22525 (h f1 + h^3 f3 over 1.5 x 0.5); error at least O(mesh^2)
+    e = [abs(r[n]["energy_error_rel"]) for n in (4, 8, 16)]
+    assert e[2] < 1e-8 and e[1] / e[2] > 4 and e[0] / e[1] > 4, e
+    for n in (4, 8, 16):
+        assert r[n]["stable"] is True
+        # the AL reaches the discrete constraint (cell means of det C - 1) to its tolerance
+        assert r[n]["constraint"]["projected_max"] <= 1e-9
+    # bending energy (cells) → the exact (8/3) h^3/ρ² per area, error O(mesh^2) or better
+    b = [abs(r[n]["energy_bending_cells"] / r[n]["bending_exact"] - 1) for n in (4, 8, 16)]
+    assert b[2] < 2e-3 and b[1] / b[2] > 4, b
+
+
+@pytest.mark.mpi
+def test_cylinder_same_on_two_ranks(comm):
+    """Run the n = 8 cylinder; under mpirun -n 2 compare with the serial value measured here
+    (2.2525002359986e-01 = the serial run's energy, reproduced to 1e-10 by any partition)."""
+    from solver.sheet2d import clamped_cylinder
+
+    r = clamped_cylinder(8, degree=2, prefix="cyl2d_mpi_")
+    assert abs(r["energy"] - 2.2525002359986e-01) < 2e-10 * 2.25e-01, r["energy"]
+    assert abs(r["H2"] - 1.622e-2) < 1e-5, r["H2"]
+    assert r["stable"] is True
+
+
+# ---------------------------------------------------------------------------------------- bad input
+def test_bad_input_errors():
+    from solver.sheet2d import Sheet2D, Sheet2DError, Sheet2DOptions
+
+    with pytest.raises(Sheet2DError, match="s0 must be > -1"):
+        Sheet2DOptions(s0=-1.0).validate()
+    with pytest.raises(Sheet2DError, match="half-thickness h must be positive"):
+        Sheet2DOptions(h=0.0).validate()
+    with pytest.raises(Sheet2DError, match="model must be one of"):
+        Sheet2DOptions(model="plate").validate()
+    with pytest.raises(Sheet2DError, match="degree"):
+        Sheet2DOptions(degree=1).validate()
+    with pytest.raises(ValueError, match="unknown director"):
+        kin.director_ufl("spiral", None)
+    import dolfinx.mesh
+
+    box = dolfinx.mesh.create_unit_cube(MPI.COMM_WORLD, 1, 1, 1)
+    with pytest.raises(Sheet2DError, match="2D mesh"):
+        Sheet2D(box, Sheet2DOptions())
+    quads = dolfinx.mesh.create_unit_square(MPI.COMM_WORLD, 2, 2, dolfinx.mesh.CellType.quadrilateral)
+    with pytest.raises(Sheet2DError, match="triangle"):
+        Sheet2D(quads, Sheet2DOptions())
+    with pytest.raises(Sheet2DError, match="nx must be even"):
+        from solver.sheet2d import ribbon_mesh
+
+        ribbon_mesh(MPI.COMM_WORLD, 10.0, 7, 2)
