@@ -1,7 +1,11 @@
 """The ``nemablend`` command line.
 
-    nemablend doctor            versions of the stack, MUMPS, MPI ranks; non-zero exit if broken
-    nemablend solve SCENE ...   (see ``nemablend solve --help``) one solve, written per the run-outputs spec
+    nemablend doctor                 versions of the stack, MUMPS, MPI ranks; non-zero exit if broken
+    nemablend solve SCENE [ARGS]     one solve, written per ../shared/spec/run-outputs.md
+    nemablend study thickness [ARGS] the h-study (3D slab vs the 2D models)
+
+Scenes of ``solve`` are the literate demos (their ``--help`` lists the arguments), e.g.
+``mpirun -n 2 nemablend solve ribbon-2d --model blended-free --h 0.005 --out results/r2d``.
 """
 from __future__ import annotations
 
@@ -70,15 +74,54 @@ def doctor(argv: list[str] | None = None) -> int:
     return 0 if not problems else 1
 
 
+#: scene name -> demo script (relative to the repository root); the demo's main(argv) is the solve
+SCENES = {
+    "ribbon-2d": "demos/sphere_ribbon_2d.py",
+    "ribbon-3d": "demos/sphere_ribbon_3d.py",
+}
+
+
+def solve(scene: str, argv: list[str]) -> int:
+    """Run a scene's solve by calling the ``main(argv)`` of its demo script."""
+    import runpy
+    from pathlib import Path
+
+    if scene not in SCENES:
+        print(f"nemablend solve: unknown scene {scene!r}; known: {', '.join(sorted(SCENES))}", file=sys.stderr)
+        return 2
+    script = Path(__file__).resolve().parents[1] / SCENES[scene]
+    if not script.is_file():
+        print(f"nemablend solve: {script} is missing (the demos ship with the repository checkout)",
+              file=sys.stderr)
+        return 2
+    module = runpy.run_path(str(script), run_name="nemablend_scene")
+    out = module["main"](argv)
+    return out if isinstance(out, int) else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``nemablend`` console script."""
     parser = argparse.ArgumentParser(prog="nemablend", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("doctor", help="check the numerical stack")
+    p_solve = sub.add_parser("solve", help="one solve of a scene (arguments: the scene's --help)", add_help=False)
+    p_solve.add_argument("scene", choices=sorted(SCENES))
+    study = sub.add_parser("study", help="parameter studies")
+    study_sub = study.add_subparsers(dest="study", required=True)
+    try:
+        from solver import thickness
+    except ImportError:  # the h-study module is optional until it lands
+        thickness = None
+    if thickness is not None:
+        thickness.add_parser(study_sub)
     args, rest = parser.parse_known_args(argv)
     if args.command == "doctor":
         return doctor(rest)
+    if args.command == "solve":
+        return solve(args.scene, rest)
+    if args.command == "study" and thickness is not None and args.study == "thickness":
+        return int(thickness.main(args, rest) or 0)
     parser.error(f"unknown command {args.command}")  # pragma: no cover
     return 2
 

@@ -28,3 +28,12 @@ def test_doctor_names_a_missing_module(tmp_path: Path):
     proc = subprocess.run([*NEMABLEND, "doctor"], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 1
     assert "cannot import gmsh" in proc.stderr and "simulated" in proc.stderr
+
+
+def test_solve_dispatch():
+    proc = subprocess.run([*NEMABLEND, "solve", "ribbon-2d", "--help"], capture_output=True, text=True,
+                          env=clean_env(), timeout=120)
+    assert proc.returncode == 0 and "--model" in proc.stdout and "--h" in proc.stdout
+    proc = subprocess.run([*NEMABLEND, "solve", "no-such-scene"], capture_output=True, text=True,
+                          env=clean_env(), timeout=120)
+    assert proc.returncode == 2 and "no-such-scene" in proc.stderr
