@@ -6,7 +6,7 @@ NP      ?= 2
 # Open MPI refuses to run as root unless told; 2 cores here, so oversubscribe beyond them.
 MPIRUN  := mpirun -n $(NP) $(if $(filter 0,$(shell id -u)),--allow-run-as-root) --oversubscribe
 PYTEST  := $(PY) -m pytest
-DEMO_OUT ?= results/demo
+DEMO_OUT ?= results/sphere_ribbon_2d
 
 .PHONY: setup test test-serial test-mpi test-slow demo doctor clean
 
@@ -27,10 +27,11 @@ test-mpi: setup
 test-slow: setup
 	$(PYTEST) -m "slow" tests
 
-## demo: the main demo under mpirun -n 2; prints where its results are
+## demo: the main demo (the sphere ribbon, 2D blended theory) under mpirun -n 2
 demo: setup
-	$(MPIRUN) $(PY) demos/main_demo.py --out $(DEMO_OUT)
-	@echo "demo: results in $(DEMO_OUT)/ (summary.json, PNG figures, ParaView files)"
+	$(MPIRUN) $(PY) demos/sphere_ribbon_2d.py --out $(DEMO_OUT)
+	@echo "demo: results in $(DEMO_OUT)/ — summary.json, midsurface.csv, ParaView fields (*.xdmf), PNG figure(s):"
+	@ls $(DEMO_OUT)/*.png
 
 doctor: setup
 	$(VENV)/bin/nemablend doctor
