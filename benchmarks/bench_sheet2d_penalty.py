@@ -29,11 +29,12 @@ def main() -> None:
     p.add_argument("--n", type=int, default=8)
     p.add_argument("--degree", type=int, default=2)
     p.add_argument("--skip-al", action="store_true")
+    p.add_argument("--skip-penalty", action="store_true")
     a = p.parse_args()
     out: dict = {"n": a.n, "degree": a.degree, "penalty": [], "al": []}
     print(f"# penalty table: clamped cylinder, P{a.degree}, n = {a.n}")
     print(f"{'variant':>8} {'sigma':>7} {'energy err (rel)':>17} {'H2 err':>10} {'outer':>5} {'Newton':>6} {'stable':>6}")
-    for curv in ("c0ip", "penalty"):
+    for curv in (() if a.skip_penalty else ("c0ip", "penalty")):
         for sig in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 256.0, 1024.0):
             try:
                 r = clamped_cylinder(a.n, a.degree, penalty=sig, curvature=curv, prefix=f"bpen_{curv}_")
@@ -49,7 +50,12 @@ def main() -> None:
         print(f"\n# AL table: kappa relative to 2h; 'penalty' = one loop with lambda = 0")
         print(f"{'method':>8} {'kappa':>8} {'outer':>5} {'Newton':>6} {'max|PQ g|':>10} {'|g|_L2':>10} {'energy err':>11}")
         for kap in (10.0, 100.0, 1000.0, 1e4, 1e5):
-            r = clamped_cylinder(a.n, a.degree, al_kappa=kap, prefix="bal_")
+            try:
+                r = clamped_cylinder(a.n, a.degree, al_kappa=kap, prefix="bal_")
+            except Exception as err:
+                print(f"{'AL':>8} {kap:8.0e}  failed: {str(err)[:90]}", flush=True)
+                out["al"].append({"method": "AL", "kappa": kap, "failed": str(err)})
+                continue
             c = r["constraint"]
             print(f"{'AL':>8} {kap:8.0e} {r['outer_loops']:5d} {r['newton_iterations']:6d} {c['projected_max']:10.2e} "
                   f"{c['l2']:10.2e} {r['energy_error_rel']:11.3e}", flush=True)
@@ -59,14 +65,19 @@ def main() -> None:
         for kap in (10.0, 100.0, 1000.0, 1e4, 1e5):
             # pure penalty: λ = 0 and no update (one outer loop, constraint not driven to zero);
             # the lag tolerance is kept, so loops continue only for the lagged moment
-            r = clamped_cylinder(a.n, a.degree, al_kappa=kap, prefix="bpen_only_", al_tol=float("inf"))
+            try:
+                r = clamped_cylinder(a.n, a.degree, al_kappa=kap, prefix="bpen_only_", al_tol=float("inf"))
+            except Exception as err:
+                print(f"{'penalty':>8} {kap:8.0e}  failed: {str(err)[:90]}", flush=True)
+                continue
             c = r["constraint"]
             print(f"{'penalty':>8} {kap:8.0e} {r['outer_loops']:5d} {r['newton_iterations']:6d} {c['projected_max']:10.2e} "
                   f"{c['l2']:10.2e} {r['energy_error_rel']:11.3e}", flush=True)
             out["al"].append({"method": "penalty", "kappa": kap, **{k: r[k] for k in ("outer_loops", "newton_iterations",
                                                                                      "energy_error_rel", "H2", "time_solve")},
                               "constraint": c})
-    path = Path(__file__).resolve().parent / "results" / f"sheet2d_penalty_P{a.degree}_n{a.n}.json"
+    tag = ("" if not a.skip_penalty else "_al") + ("" if not a.skip_al else "_sigma")
+    path = Path(__file__).resolve().parent / "results" / f"sheet2d_penalty_P{a.degree}_n{a.n}{tag}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1, default=float))
     print(f"\nwritten {path}")
