@@ -107,6 +107,7 @@ class Sheet2DOptions:
     al_tol: float = 1e-9  #: on max_T |P_Q g| (the discrete constraint), absolute
     al_max: int = 40  #: outer loops (AL updates and moment lagging)
     lag_tol: float = 1e-9  #: outer-loop tolerance on the lagged state's change (relative)
+    inexact_rtol: float = 0.0  #: >0: inner Newton rtol = min(inexact_rtol, constraint violation) (inexact AL)
     multiplier: tuple = ("DG", 0)  #: multiplier space Q of the AL
     prefix: str = "sheet2d_"  #: PETSc options prefix (unique per problem)
     newton: NewtonOptions | None = None
@@ -452,11 +453,22 @@ class Sheet2D:
         total_its, hist = 0, []
         kap = float(self.kappa.value) * 2 * float(self.h.value)
         viol = change = 0.0
+        rtol0 = newton.opts.rtol
+        if self.constrained:
+            self._project_g()
+            viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
         for k in range(self.opts.al_max):
             if lagged:
                 self.y_lag.x.array[:] = self.y.x.array
                 self.y_lag.x.scatter_forward()
-            res = newton.solve(f"{label} outer {k}")
+            # inexact outer loop: while the constraint is far off, the inner solve need not be
+            # tight (rtol follows the violation); the last loops run at the full tolerance
+            used_rtol = max(rtol0, min(self.opts.inexact_rtol, viol)) if self.opts.inexact_rtol else rtol0
+            newton.opts.rtol = used_rtol
+            try:
+                res = newton.solve(f"{label} outer {k}")
+            finally:
+                newton.opts.rtol = rtol0
             total_its += res.iterations
             if lagged:
                 ymax = allmax(float(np.abs(self.y.x.array).max(initial=0.0)), self.comm)
@@ -469,6 +481,8 @@ class Sheet2D:
             print0(f"[{label}] outer {k}: {res.iterations} Newton its, max|P_Q(det C - 1)| = {viol:.3e}, "
                    f"lag change {change:.3e}", comm=self.comm)
             if viol <= self.opts.al_tol and change <= self.opts.lag_tol:
+                if used_rtol > rtol0 and res.iterations > 0:
+                    continue  # converged loosely: one more loop at the full inner tolerance
                 break
             if self.constrained and viol > self.opts.al_tol:  # al_tol = inf: a pure penalty
                 self.lam.x.array[:] += kap * self._gproj.x.array

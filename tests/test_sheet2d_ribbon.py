@@ -1,0 +1,28 @@
+"""The sphere-ribbon demo of the 2D solver under mpirun -n 2 (slow: hundreds of Newton iterations).
+
+Reference: the analytic h → 0 zone (forms.ribbon.SphereRibbon, R = 1.8612). At h = 0.01 the
+blended minimiser is a larger, not closed zone (feasibility-facts.md: R ≈ +20 % on fine meshes;
+coarse meshes are stiffer, membrane locking, and closer to the sphere start), so the asserted
+windows are wide on purpose; what must hold exactly: the discrete constraint (AL), the
+certificate, and the spec's files.
+"""
+from __future__ import annotations
+
+import pytest
+
+from helpers import run_demo
+
+
+@pytest.mark.slow
+def test_ribbon_demo_two_ranks(shared_tmp_path):
+    s = run_demo("demos/sphere_ribbon_2d.py", shared_tmp_path / "ribbon2d",
+                 ["--h", "0.01", "--nx", "40", "--ny", "4"], nprocs=2, timeout=1800)
+    R0 = s["reference"]["ribbon"]["R"]
+    assert abs(R0 - 1.8612097182) < 1e-8
+    assert s["stable"] is True and s["negative_eigenvalues"] == 0
+    assert s["constraint_residual"]["projected_max"] <= 1e-9
+    assert 1.0 < s["midsurface"]["sphere_radius"] / R0 < 1.5
+    # the O(h) energy is within 1 % of the analytic zone's stretching energy (h f1 ell)
+    assert abs(s["energy"]["stretching"] / s["reference"]["energy"]["stretching"] - 1) < 1e-2
+    for key in ("summary", "midsurface", "fields", "png"):
+        assert key == "summary" or key in s["files"]
