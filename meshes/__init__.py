@@ -338,12 +338,13 @@ def _gmsh_triangles() -> tuple[np.ndarray, np.ndarray]:
 
 
 # ============================================================================ extrusion
-def _below_mid(z: np.ndarray, k: int) -> bool:
-    """Whether layer k (between levels k and k+1) lies below x3 = 0 (a layer straddling 0 does not)."""
-    return bool(0.5 * (z[k] + z[k + 1]) < -1e-9 * (abs(z[0]) + abs(z[-1])))
+def _below_mid(z: np.ndarray, k: int, mirror: bool = True) -> bool:
+    """Whether layer k (between levels k and k+1) is split mirrored: it lies below x3 = 0 (a layer
+    straddling 0 does not) and mirroring is on."""
+    return mirror and bool(0.5 * (z[k] + z[k + 1]) < -1e-9 * (abs(z[0]) + abs(z[-1])))
 
 
-def extrude(tri: Triangulation, levels: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def extrude(tri: Triangulation, levels: Sequence[float], mirror: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Extrude a triangulation through the given x₃ levels into tetrahedra.
 
     Each prism (triangle × layer) is split into three tetrahedra. For conformity the split of each
@@ -351,7 +352,8 @@ def extrude(tri: Triangulation, levels: Sequence[float]) -> tuple[np.ndarray, np
     sorted by global index a < b < c, the diagonal always runs from the lower-index vertex on one
     level to the higher-index vertex on the other. In layers below x₃ = 0 the roles of the two
     levels are swapped, so that the mesh is the mirror image of the upper half (exact x₃ → −x₃
-    symmetry when the levels are symmetric and their number of layers even).
+    symmetry when the levels are symmetric and their number of layers even). ``mirror=False``
+    splits every layer the same way (no symmetry; for comparisons).
 
     Returns:
         (points (N·(L+1), 3), tets (3·M·L, 4), cell layer index 1..L (3·M·L,)).
@@ -364,7 +366,7 @@ def extrude(tri: Triangulation, levels: Sequence[float]) -> tuple[np.ndarray, np
     tets, layer = [], []
     for k in range(len(z) - 1):
         lo, hi = k * n, (k + 1) * n
-        if _below_mid(z, k):
+        if _below_mid(z, k, mirror):
             lo, hi = hi, lo  # mirrored split below the mid-plane
         A, B, C, A2, B2, C2 = a + lo, b + lo, c + lo, a + hi, b + hi, c + hi
         tets += [np.column_stack([A, B, C, C2]), np.column_stack([A, B, B2, C2]), np.column_stack([A, A2, B2, C2])]
@@ -385,7 +387,8 @@ def thickness_levels(layers: int, h: float = 1.0, levels: Sequence[float] | None
     return np.linspace(-h, h, int(layers) + 1)
 
 
-def slab_arrays(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Sequence[float] | None = None):
+def slab_arrays(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Sequence[float] | None = None,
+                mirror: bool = True):
     """Tetrahedra and tagged boundary/mid-surface triangles of the extruded slab (numpy, rank 0).
 
     Returns:
@@ -397,7 +400,7 @@ def slab_arrays(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Seq
     z = thickness_levels(layers, h, levels)
     L = len(z) - 1
     n = tri.num_vertices
-    pts, tets, layer = extrude(tri, z)
+    pts, tets, layer = extrude(tri, z, mirror)
     facets, ftags = [], []
     t = tri.triangles
     facets += [t + 0 * n, t + L * n]
@@ -413,7 +416,7 @@ def slab_arrays(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Seq
     e = np.sort(tri.edges, axis=1)
     for k in range(L):
         lo, hi = k * n, (k + 1) * n
-        if _below_mid(z, k):
+        if _below_mid(z, k, mirror):
             lo, hi = hi, lo
         i, j = e[:, 0], e[:, 1]
         facets += [np.column_stack([i + lo, j + lo, j + hi]), np.column_stack([i + lo, i + hi, j + hi])]
@@ -514,7 +517,7 @@ def mesh_2d(tri: Triangulation, comm=None, gdim: int = 2) -> MeshData:
 
 
 def slab_3d(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Sequence[float] | None = None,
-            comm=None) -> MeshData:
+            comm=None, mirror: bool = True) -> MeshData:
     """The slab S×[−h, h] as a distributed tetrahedral mesh (built on rank 0).
 
     Args:
@@ -523,6 +526,7 @@ def slab_3d(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Sequenc
         h: half-thickness of the mesh coordinates; the default 1 is the scaled slab ζ = x₃/h used by
             ``solver.slab3d`` (which keeps the physical h a ``fem.Constant``).
         levels: optional x₃/h levels in [−1, 1] (grading through the thickness), overriding ``layers``.
+        mirror: split the layers below x₃ = 0 as the mirror image of those above (default).
     """
     comm = _comm(comm)
     if h <= 0:
@@ -530,7 +534,7 @@ def slab_3d(tri: Triangulation, layers: int = 2, h: float = 1.0, levels: Sequenc
     thickness_levels(layers, h, levels)  # validate on every rank (same error everywhere)
     if comm.rank == 0:
         tri = check_triangulation(tri)
-        a = slab_arrays(tri, layers, h, levels)
+        a = slab_arrays(tri, layers, h, levels, mirror)
         args = (a["points"], a["tets"], a["cell_tags"], a["facets"], a["facet_tags"])
         meta = (a["names"], a["levels"])
     else:
@@ -554,9 +558,10 @@ def disk_2d(radius: float = 1.0, size: float = 0.1, comm=None, **kw) -> MeshData
 
 
 def ribbon_slab(length: float, width: float = 1.0, size: float = 0.1, layers: int = 2, h: float = 1.0,
-                kind: str = "structured", comm=None, **kw) -> MeshData:
+                kind: str = "structured", comm=None, mirror: bool = True, **kw) -> MeshData:
     """The extruded ribbon [0, length]×[0, width]×[−h, h] (h = 1: scaled thickness coordinate)."""
-    return slab_3d(rectangle_triangulation(length, width, size, kind, comm=comm, **kw), layers, h, comm=comm)
+    return slab_3d(rectangle_triangulation(length, width, size, kind, comm=comm, **kw), layers, h, comm=comm,
+                   mirror=mirror)
 
 
 def disk_slab(radius: float = 1.0, size: float = 0.1, layers: int = 2, h: float = 1.0, comm=None, **kw) -> MeshData:

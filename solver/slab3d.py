@@ -61,7 +61,7 @@ class SlabOptions:
     degree: int = 2  #: Lagrange degree of u
     quadrature: int = 2  #: quadrature degree of the energy density (UFL's estimate is far higher)
     incompressibility: str = "al"  #: "al" (exact, default) or "penalty" (quasi-incompressible)
-    kappa: float = 100.0  #: AL/penalty parameter (units of the energy density)
+    kappa: float = 1000.0  #: AL/penalty parameter (units of the energy density; see docs/solver3d.md)
     al_tol: float = 1e-10  #: max |J − 1| at the centroids
     al_max_outer: int = 40
     perturbation: float = 1e-2  #: ε of the symmetry-breaking start (0: none)
@@ -340,11 +340,6 @@ class SlabProblem:
         Rm = np.column_stack([a1, a2, a3]) @ np.column_stack([g1, g2, g3]).T
         h = float(self.h.value)
         P0 = P[0]
-
-        def newu(x):
-            X = np.column_stack([x[0], x[1], h * x[2]])
-            return X
-
         # u_new(X) = Rm (X + u(X) − p1) + P0 − X, applied dof-wise (u's dof coordinates are its nodes)
         Xd = self.V.tabulate_dof_coordinates().copy()
         Xd[:, 2] *= h
@@ -352,7 +347,6 @@ class SlabProblem:
         pos = Xd[: len(U)] + U
         self.u.x.array[:] = ((pos - p1) @ Rm.T + P0 * np.array([1, 1, h]) - Xd[: len(U)]).ravel()
         self.u.x.scatter_forward()
-        del newu
 
     # ------------------------------------------------------------------ evaluation
     def eval(self, f: dolfinx.fem.Function, points_scaled: np.ndarray) -> np.ndarray:
@@ -444,6 +438,19 @@ class SlabProblem:
         return continuation(lambda: step_fn(f"{label}={float(self.s.value):.4g}"), self.s, target,
                             state=[self.u, self.lam], step=step, min_step=step / 64,
                             on_success=on_success, label=label, comm=self.comm)
+
+    def continuation_h(self, target: float, step: float, label: str = "h", on_success: Callable | None = None) -> list:
+        """Continuation in the half-thickness h (a Constant of the scaled forms: no remeshing, no JIT).
+
+        ``step`` is in units of h; e.g. from a converged state at h = 0.02 to 0.01 with step 0.005.
+        """
+        from solver.continuation import continuation
+
+        if not target > 0:
+            raise SlabError(f"the half-thickness h must be positive (got {target})")
+        return continuation(lambda: self.solve_step(f"{label}={float(self.h.value):.4g}"), self.h, target,
+                            state=[self.u, self.lam], step=step, min_step=step / 64, on_success=on_success,
+                            label=label, comm=self.comm)
 
     def inertia(self, kappa_factor: float = 1.0) -> tuple[int, int]:
         """Negative and null pivots of the AL Hessian at the current state (κ scaled by ``kappa_factor``).
@@ -605,12 +612,12 @@ class SlabProblem:
 
 # ====================================================================== driver
 def ribbon_problem(length: float, size: float, layers: int, opts: SlabOptions, width: float = 1.0,
-                   kind: str = "structured", comm=MPI.COMM_WORLD, y_levels=None) -> SlabProblem:
+                   kind: str = "structured", comm=MPI.COMM_WORLD, y_levels=None, mirror: bool = True) -> SlabProblem:
     """The sphere-ribbon slab (or a segment of length ``length`` < ℓ) on a structured mesh."""
     import meshes
 
     t0 = time.perf_counter()
-    md = meshes.ribbon_slab(length, width, size=size, layers=layers, h=1.0, kind=kind, comm=comm,
+    md = meshes.ribbon_slab(length, width, size=size, layers=layers, h=1.0, kind=kind, comm=comm, mirror=mirror,
                             **({"y_levels": y_levels} if y_levels is not None else {}))
     tm = time.perf_counter() - t0
     prob = SlabProblem(md, "ribbon", opts)
