@@ -771,7 +771,7 @@ def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curv
     compat.interpolate(P.y, g)  # start: the interpolant of the exact map
     t1 = time.perf_counter()
     res = P.solve("cylinder")
-    t_solve = time.perf_counter() - t1
+    t_solve = time.perf_counter() - t1 - P.timings.get("compile", 0.0)  # JIT (first use) excluded
     en = P.energies()
     C = np.eye(2)
     m = np.array([1.0, 0.0])
