@@ -57,11 +57,14 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     import math
 
-    size = 0.5 * math.sqrt(a.h * 1.861)
-    ny = a.ny or max(4, math.ceil(1.0 / size))
-    nx = a.nx or 2 * math.ceil(10.883 / size / 2)
-    opts = Sheet2DOptions(model=a.model, h=a.h, s0=a.s0, s=a.s, degree=a.degree, al_kappa=1000.0,
-                          newton=NewtonOptions(max_it=500, verbose=True))
+    # default mesh: 80 x 8 at h = 0.01 (the affordable one: ~7 min serial, docs/solver2d.md), scaled
+    # like 1/sqrt(h) — the resolution rule size <= sqrt(hR)/2 would need 160 x 15 at h = 0.01
+    ny = a.ny or max(4, 2 * round(4 * math.sqrt(0.01 / a.h)))
+    nx = a.nx or 10 * ny
+    # κ̂ = 100 and an inexact AL: on the ribbon a stiffer κ̂ = 1e3 makes the inner Newton creep
+    # (measured: > 350 damped iterations without convergence on 40 x 4), see docs/solver2d.md
+    opts = Sheet2DOptions(model=a.model, h=a.h, s0=a.s0, s=a.s, degree=a.degree, al_kappa=100.0,
+                          inexact_rtol=1e-2, newton=NewtonOptions(max_it=2000, verbose=True))
     s = run_ribbon(opts, nx, ny, outdir=a.out, start=a.start, color_by=a.color)
     ref = s["reference"]
     print0(f"\nsphere ribbon 2D ({a.model}, h = {a.h}): R = {s['midsurface']['sphere_radius']:.5f} "

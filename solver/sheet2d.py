@@ -103,7 +103,7 @@ class Sheet2DOptions:
     quadrature_degree: int | None = None  #: cells and facets; None: 2k (explicit, see benchmark)
     director: str = "ribbon"  #: "ribbon" or "uniform"
     director_angle: float = 0.0
-    al_kappa: float = 10.0  #: AL penalty relative to the membrane stiffness 2h
+    al_kappa: float = 1000.0  #: AL penalty relative to the membrane stiffness 2h (benchmark: 1e3)
     al_tol: float = 1e-9  #: on max_T |P_Q g| (the discrete constraint), absolute
     al_max: int = 40  #: outer loops (AL updates and moment lagging)
     lag_tol: float = 1e-9  #: outer-loop tolerance on the lagged state's change (relative)
