@@ -517,7 +517,7 @@ class Sheet2D:
 
 
 # ====================================================================== diagnostics and the ribbon
-def field_expressions(P: Sheet2D, lambda1: float | None = None) -> dict:
+def field_expressions(P: Sheet2D, lambda1: float | None = None, metric_scale: float = 1.0) -> dict:
     """UFL expressions of the output fields: H, K, a1hat, principal curvatures, the director
     angle φ to the first principal direction (eq. n_representation, |φ| ∈ [0, π/2]), the
     densities, det C − 1 and (if ``lambda1`` is given) the theorema-egregium K of the director."""
@@ -538,15 +538,15 @@ def field_expressions(P: Sheet2D, lambda1: float | None = None) -> dict:
     out = {"H": H, "K": K, "a1hat": a1hat, "kappa1": k1, "kappa2": k2, "phi": phi,
            "tau1": tau1 / ufl.sqrt(ufl.dot(tau1, tau1) + 1e-300),
            "f_stretching": W["stretching"], "f_bending": W["bending"], "detC_minus_1": ufl.det(C) - 1.0}
-    if lambda1 is not None:
-        out["K_egregium"] = kin.theorema_egregium_K(P.m, lambda1)
+    if lambda1 is not None:  # metric_scale: the free-thickness optimum is rho^(1/6) C0, K scales by its inverse
+        out["K_egregium"] = kin.theorema_egregium_K(P.m, lambda1) / metric_scale
     return out
 
 
-def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float = 0.0) -> dict:
+def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float = 0.0, metric_scale: float = 1.0) -> dict:
     """``||K_h - K_eg||_L2 / ||K_eg||_L2`` and the max of |K_h − K_eg| at DG0 points (cell midpoints),
     optionally over ``y < 1 - exclude_top`` only (the director is singular at the top edge)."""
-    f = field_expressions(P, lambda1)
+    f = field_expressions(P, lambda1, metric_scale)
     chi = ufl.conditional(ufl.lt(P.x[1], 1.0 - exclude_top), 1.0, 0.0) if exclude_top > 0 else 1.0
     d = f["K"] - f["K_egregium"]
     dx = P.dx
@@ -680,8 +680,9 @@ def run_ribbon(opts: Sheet2DOptions, nx: int, ny: int, outdir=None, start: str =
         en = P.energies()
         cons = P.constraint_residual()
         shp = shape_diagnostics(P, ref)
-        eg = egregium_norms(P, ref.lambda1)
-        eg_interior = egregium_norms(P, ref.lambda1, exclude_top=0.1)
+        msc = ref.dilation ** 2  # free-thickness: C_free = rho^(1/6) C0 (dilation rho^(1/12))
+        eg = egregium_norms(P, ref.lambda1, metric_scale=msc)
+        eg_interior = egregium_norms(P, ref.lambda1, exclude_top=0.1, metric_scale=msc)
         E_ref = ref.energy(opts.h)
         summary = {
             "scene": {"name": "sphere_ribbon", "s0": opts.s0, "s": opts.s, "ell": ref.ell, "width": 1.0,
@@ -711,7 +712,7 @@ def run_ribbon(opts: Sheet2DOptions, nx: int, ny: int, outdir=None, start: str =
             output.write_midsurface_csv(outdir, shp["ref_xy"], shp["def_xyz"], comm=comm, gathered=True)
             summary["files"]["midsurface"] = "midsurface.csv"
             if write_fields:
-                f = field_expressions(P, ref.lambda1)
+                f = field_expressions(P, ref.lambda1, msc)
                 names = ["y", "H", "K", "K_egregium", "a1hat", "kappa1", "kappa2", "phi", "tau1",
                          "f_stretching", "f_bending", "detC_minus_1"]
                 output.write_xdmf(outdir / "fields.xdmf", msh, [P.y - ufl.as_vector([P.x[0], P.x[1], 0.0])]

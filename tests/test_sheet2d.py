@@ -154,3 +154,14 @@ def test_bad_input_errors():
         from solver.sheet2d import ribbon_mesh
 
         ribbon_mesh(MPI.COMM_WORLD, 10.0, 7, 2)
+
+
+def test_free_thickness_reference_is_the_dilated_ribbon():
+    """The free-thickness ribbon (forms.ribbon) is the paper's zone dilated by rho^(1/12): the
+    2D free-thickness solver is compared against it (and its K_egregium scaled by rho^(-1/6))."""
+    ap, fr = SphereRibbon(0.5, 1.0), SphereRibbon(0.5, 1.0, model="free-thickness")
+    rho = 2.0 / 1.5
+    assert abs(fr.R / ap.R - rho ** (1 / 12)) < 1e-12 and abs(fr.ell - ap.ell) < 1e-12
+    x, y = np.meshgrid(np.linspace(0, ap.ell, 7), np.linspace(0, 0.95, 5))
+    assert np.allclose(fr.shape(x, y) - fr.sphere_center, rho ** (1 / 12) * (ap.shape(x, y) - ap.sphere_center), atol=1e-12)
+    assert abs(fr.K * fr.dilation ** 2 - (ap.lambda1 ** 2 - ap.lambda1 ** -2)) < 1e-12
