@@ -17,8 +17,11 @@ displacements), rigid motions removed by a 3-2-1 point support on the mid-surfac
 **Default run.** h = 0.01 on a *segment* of the ribbon, [0, 3]×[0, 1] (the ribbon is invariant
 along x: a shorter piece with free ends still curves into a sphere-like zone, but its free ends
 relax over a length ~√(hR), which biases the fitted radius; ``--length full`` takes the paper's
-ℓ = 2π/|d₁₁| ≈ 10.88), in-plane size 0.07 ≲ √(hR)/2 and 1 layer of P2 through the thickness
-(docs/solver3d.md: 1 → 2 layers changes R by ~0.1 %), started from the analytic sphere zone.
+ℓ = 2π/|d₁₁| ≈ 10.88), in-plane size 0.07 ≈ √(hR)/2 and 1 layer of P2 through the thickness,
+started from the analytic sphere zone (≈ 2 min serial). Accuracy (docs/solver3d.md, refinement
+study): membrane locking leaves the fitted radius ≈ 15 % above its mesh-converged value at this
+size (≈ 7 % at size 0.05); the 1 % the issue asks for would need size ≈ 0.03 (≈ 200k dofs), beyond
+this machine. More layers make it worse (flatter tetrahedra lock more).
 
     mpirun -n 2 .venv/bookworm/bin/python demos/sphere_ribbon_3d.py --out results/ribbon3d
 
