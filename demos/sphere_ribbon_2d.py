@@ -22,6 +22,11 @@ Curvature: C⁰ interior penalty with a consistency term (``solver/sheet2d.py``)
 the shared inertia-controlled Newton (``solver/newton.py``), rigid motions are removed by a 3-2-1
 point support, and the final state carries the stability certificate (MUMPS inertia).
 
+Defaults: the paper's model, h = 0.01, P2 on 80 × 8 cells (about 7 min serial here). The energy is
+mesh-converged to ~1e-5 there (40 × 4 and 80 × 8 differ by 1.6e-5 relative, both within 1e-5 of the
+analytic zone's energy), the *shape* is not (R = 2.81 on 40 × 4, 2.38 on 80 × 8): see
+docs/solver2d.md. ``--nx 40 --ny 4`` runs in ~4 min on 2 ranks.
+
 Run: ``mpirun -n 2 .venv/bookworm/bin/python demos/sphere_ribbon_2d.py --out results/ribbon2d``.
 Writes summary.json, midsurface.csv, fields.xdmf (ParaView: displacement, H, K, K_egregium, â₁,
 principal curvatures and direction, the angle φ, densities, det C − 1) and ribbon.png.
