@@ -1,0 +1,54 @@
+r"""# The h-study: 3D thin slabs against the reduced 2D theories
+
+**What it shows.** How, and how fast, the full 3D neo-classical slab S×[−h, h] (det F = 1 exactly)
+approaches the 2D reduced theories as the half-thickness h shrinks — and *which* reduced theory it
+approaches — for the paper's sphere ribbon (director m(y) = (√(1−y²), y), s₀ = 1/2 → s = 1).
+At every h, on the same reference domain S and with the same director, it solves
+
+* the 3D slab (``solver/slab3d.py``),
+* the paper's area-preserving blended model h f₁ + h³ f₃ with det C = 1 (``2d-blended``),
+* the free-thickness blended model (J = √det C free, the thickness 2h/J; ``2d-blended-free``),
+* stretching only, h f₁ with det C = 1 (``2d-stretch``),
+
+and compares (a) the energy per unit area, (b) the mid-surfaces after rigid alignment (and the
+analytic spheres), (c) the through-thickness profile φ(x₃) with the modified Kirchhoff–Love
+profile of eq. phi_powers,
+
+    φ = t − H t² + (6H² − K) t³/3,   t = x₃/J      (J = 1 in the paper),
+
+and the classical φ = x₃, (d) the deformed thickness with eq. thickness,
+2h′ = 2h/J + ⅔ h³ (6H² − K)/J³, (e) the sphere radius, with the h → 0 limits
+R = λ₁/|d₁₁| = 1.8612 (paper) and ρ^{1/12} λ₁/|d₁₁| = 1.9064 (free thickness), plus the critical
+thickness below which the flat state stops being a stable minimum (bisection with the inertia
+certificate), in 3D and in the 2D models.
+
+**Cost-saving reduction.** S is a segment [0, L]×[0, 1] of the ribbon (default L = 1 < ℓ = 10.88):
+the scene is invariant along x, so the segment curves into the same sphere-like zone, but its free
+ends (x = 0, L) relax over a length ~√(hR); both 3D and 2D are solved on the same segment, so the
+comparison is like for like. ``--segment-check H`` solves one h also on the full ribbon.
+
+**Resumable.** Every finished point is ``OUT/points/<model>_h<h>/`` (summary.json, midsurface.csv);
+a rerun skips it. Outputs: ``OUT/tables.md``, ``OUT/results.json``, ``OUT/*.png``.
+
+    mpirun -n 2 .venv/bookworm/bin/python demos/thickness_study.py --out results/thickness
+    mpirun -n 2 .venv/bookworm/bin/python demos/thickness_study.py --quick --out results/thickness_quick
+
+(the same as ``nemablend study thickness ...``; ``--help`` lists the options).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from solver import thickness  # noqa: E402
+
+
+def main(argv=None) -> int:
+    """Parse the arguments (``solver.thickness.add_arguments``) and run the study."""
+    return thickness.main(list(sys.argv[1:] if argv is None else argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,923 @@
+"""The h-study (issue 6): 3D thin slabs against the 2D reduced models as the thickness shrinks.
+
+For the sphere ribbon (s₀ = 1/2, s = 1) and a list of half-thicknesses h, every *point* — a model
+at one h — is solved on the same reference domain S and with the same director:
+
+* ``3d``: the neo-classical slab S×[−h, h], det F = 1 exactly (``solver.slab3d``), sphere start;
+* ``2d-blended``: the paper's area-preserving blended model (det C = 1, ``solver.sheet2d``);
+* ``2d-blended-free``: the free-thickness blended model (J = √det C free);
+* ``2d-stretch``: the paper's stretching energy h f₁ alone (det C = 1, no bending).
+
+S is a *segment* [0, L]×[0, 1] of the ribbon (default L = 1 < ℓ = 10.88): the scene is invariant
+along x, so a segment with free ends curves into the same sphere-like zone; what it changes — the
+free ends x = 0, L relax over a length ~√(hR), the flat state is stiffer (a larger critical
+thickness window), the end gap is no ring closure — applies to 3D and 2D alike, since both are
+solved on the same segment. :func:`segment_check` quantifies it against the full ribbon.
+
+Each finished point is a folder ``<out>/points/<key>/`` (summary.json and midsurface.csv,
+``../shared/spec/run-outputs.md``); a rerun skips it (``solver.study.PointStore``). h is a
+``fem.Constant`` in every form of both solvers, so the FFCx cache is hit for every thickness and
+mesh (the compiled kernels do not depend on either); the flat-state bisection reuses one problem
+for all h (``h.value`` changes, nothing is recompiled).
+
+Comparisons (rank 0, from the stored points; :func:`analyse`): (a) energy per unit area; (b)
+mid-surface distances after rigid alignment, 3D to each 2D surface and to the analytic spheres;
+(c) through-thickness profiles φ(x₃) against eq. phi_powers (``forms.energies.kl_profile``, with
+the measured J for the free-thickness model) and the classical φ = x₃; (d) the deformed thickness
+2h′ against eq. thickness and its free-thickness counterpart 2h/J + ⅔h³(6H² − K)/J³; (e) the
+sphere radius. Plus the critical thickness of the flat state (bisection with the inertia
+certificate) in 3D and in the 2D models, and a refinement at the smallest h (discretisation
+error of each reported quantity). Tables (Markdown), figures (log-log PNG with fitted slopes) and
+``results.json`` are written to ``<out>``.
+
+Entry points: :func:`run_study` (library), :func:`add_parser` / :func:`main` (``nemablend study
+thickness``), ``demos/thickness_study.py`` (literate demo).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from mpi4py import MPI
+
+from forms import SphereRibbon
+from forms.energies import (AREA_PRESERVING, FREE_THICKNESS, kl_profile, min_stretching_density, rho)
+from solver.mpiutils import print0
+from solver.study import PointStore, fit_slope, loglog_plot, markdown_table, read_midsurface, run_points, surface_distance
+
+MODELS_2D = ("2d-blended", "2d-blended-free", "2d-stretch")
+ALL_MODELS = ("3d",) + MODELS_2D
+_PREFIX = [0]  # unique PETSc prefixes within one process
+
+
+def _prefix(tag: str) -> str:
+    _PREFIX[0] += 1
+    return f"th{_PREFIX[0]}{tag}_"
+
+
+# ====================================================================== configuration
+@dataclasses.dataclass
+class StudyConfig:
+    """What the study solves. Mesh sizes follow the thickness: size = size_factor·√(h R_free).
+
+    Attributes:
+        hs: half-thicknesses (units of the ribbon width).
+        length: segment length L (``None``: the full ribbon ℓ).
+        s0, s: actuation.
+        size_factor: in-plane size of the 3D mesh relative to √(hR) (feasibility: ≤ 1/2 avoids locking).
+        size_max, size_min: clamps of the 3D size.
+        size_fixed: one 3D size for every h (overrides the rule; CI runs).
+        layers: P2 element layers through the thickness of the curved solves.
+        size2d_ratio: 2D size / 3D size (2D is cheap: finer).
+        models: which of :data:`ALL_MODELS` to solve.
+        refine: also solve the smallest h on refined meshes (3D in-plane size ×refine_factor; 3D with
+            layers + 1 on the coarse in-plane mesh; 2D with twice the cells in each direction).
+        critical: bisect the critical thickness of the flat state (3D and 2D blended models).
+        crit_bracket: (h where flat is unstable, h where it is stable), initial bisection bracket.
+        crit_rtol: relative width of the final bracket.
+        crit_size, crit_layers: 3D mesh of the flat-state bisection (2 layers: exact mirror symmetry).
+        samples_y: y of the through-thickness sample points (at x = L/2).
+        kappa: AL parameter of the 3D slab.
+    """
+
+    hs: Sequence[float] = (0.03, 0.02, 0.014, 0.01, 0.007, 0.005, 0.0035)
+    length: float | None = 1.0
+    s0: float = 0.5
+    s: float = 1.0
+    size_factor: float = 0.5
+    size_max: float = 0.1
+    size_min: float = 0.02
+    size_fixed: float | None = None
+    layers: int = 1
+    size2d_ratio: float = 0.7
+    models: Sequence[str] = ALL_MODELS
+    refine: bool = True
+    refine_factor: float = 0.7
+    critical: bool = True
+    crit_bracket: tuple = (0.003, 0.03)
+    crit_rtol: float = 0.05
+    crit_size: float = 0.07
+    crit_layers: int = 2
+    samples_y: Sequence[float] = (0.25, 0.5, 0.75)
+    kappa: float = 1000.0
+
+    def validate(self) -> None:
+        if not self.hs or any(not (h > 0) for h in self.hs):
+            raise ValueError(f"hs must be positive half-thicknesses, got {list(self.hs)}")
+        bad = [m for m in self.models if m not in ALL_MODELS]
+        if bad:
+            raise ValueError(f"unknown models {bad}; choose from {ALL_MODELS}")
+        if self.length is not None and not (0 < self.length):
+            raise ValueError(f"length must be positive, got {self.length}")
+        if self.layers < 1 or self.crit_layers < 2 or self.crit_layers % 2:
+            raise ValueError("layers >= 1; crit_layers even >= 2 (the flat state needs the mirror-symmetric mesh)")
+
+    @property
+    def L(self) -> float:
+        return SphereRibbon(self.s0, self.s).ell if self.length is None else float(self.length)
+
+    def size3d(self, h: float) -> float:
+        if self.size_fixed is not None:
+            return float(self.size_fixed)
+        R = SphereRibbon(self.s0, self.s, model=FREE_THICKNESS).R
+        return float(min(self.size_max, max(self.size_min, self.size_factor * math.sqrt(h * R))))
+
+    def cells2d(self, size3d: float, length: float | None = None) -> tuple[int, int]:
+        """(nx, ny) of the 2D mesh: size2d_ratio·size3d, nx even (the 3-2-1 support needs x = L/2)."""
+        L = self.L if length is None else length
+        s2 = self.size2d_ratio * size3d
+        nx = max(2, int(math.ceil(L / s2)))
+        nx += nx % 2
+        ny = max(2, int(math.ceil(1.0 / s2)))
+        return nx, ny
+
+
+def point_key(model: str, h: float, tag: str = "") -> str:
+    """Folder name of a point, e.g. ``3d_h0.005`` or ``2d-blended_h0.005_fine``."""
+    return f"{model}_h{h:.6g}" + (f"_{tag}" if tag else "")
+
+
+# ====================================================================== point solvers
+def _area_stretch_at(prob, xy: np.ndarray, eps: float = 1e-4) -> np.ndarray:
+    """J = |∂ₓf × ∂ᵧf| on the 3D mid-surface at reference points (central differences of f)."""
+    out = []
+    for x, y in np.atleast_2d(xy):
+        P = np.array([[x + eps, y, 0], [x - eps, y, 0], [x, y + eps, 0], [x, y - eps, 0]])
+        f = P * np.array([1, 1, 0]) + prob.eval(prob.u, P)
+        out.append(float(np.linalg.norm(np.cross((f[0] - f[1]) / (2 * eps), (f[2] - f[3]) / (2 * eps)))))
+    return np.array(out)
+
+
+def solve_3d_point(folder: Path, h: float, size: float, layers: int, cfg: StudyConfig,
+                   length: float | None = None, comm=MPI.COMM_WORLD) -> dict:
+    """Solve the 3D slab on the segment at half-thickness h (sphere start); write the point folder."""
+    from solver.output import write_midsurface_csv, write_summary
+    from solver.slab3d import SlabOptions, ribbon_problem, solve_ribbon
+
+    L = cfg.L if length is None else length
+    t0 = time.perf_counter()
+    opts = SlabOptions(s0=cfg.s0, s=cfg.s, h=h, kappa=cfg.kappa, verbose=False, prefix=_prefix("s"))
+    prob = ribbon_problem(L, size, layers, opts, comm=comm)
+    print0(f"[thickness] 3d h = {h:g}: L = {L:.4g}, size {size:.4g}, {layers} layer(s), dofs {prob.dofs()}", comm=comm)
+    try:
+        run = solve_ribbon(prob, "sphere")
+        converged = True
+    except Exception as err:  # noqa: BLE001 - a failed point is recorded, not fatal to the study
+        print0(f"[thickness] 3d h = {h:g} FAILED: {err}", comm=comm)
+        run, converged = {"error": str(err)}, False
+    samples = np.array([[L / 2, y] for y in cfg.samples_y])
+    diag, ref, deff = prob.diagnostics(samples=samples, ribbon_ends=(0.0, L))
+    J = _area_stretch_at(prob, samples)
+    for prof, Jk in zip(diag["thickness_profiles"], J):
+        prof["J"] = float(Jk)
+    write_midsurface_csv(folder, ref, deff, comm=comm, gathered=True)
+    area = L * 1.0
+    E = diag["energy"]["total"]
+    f1min = float(min_stretching_density(cfg.s0, cfg.s, FREE_THICKNESS))
+    phases = dict(prob.timer.phases)
+    phases["solve"] = run.get("wall_time_solve")
+    phases["assemble"] = prob.newton.timings.get("assemble")
+    phases["total"] = time.perf_counter() - t0
+    summary = {
+        "scene": {"name": "sphere_ribbon_segment", "length": L, "width": 1.0, "size": size, "layers": layers,
+                  "start": "sphere", "kappa": cfg.kappa, "quadrature": opts.quadrature, "director": "ribbon"},
+        "model": "3d", "h": h, "s0": cfg.s0, "s": cfg.s, "dofs": diag["dofs"], "wall_time_s": phases,
+        "continuation_steps": run.get("continuation_steps"), "newton_iterations": run.get("newton_iterations"),
+        "al_outer_iterations": run.get("al_outer_iterations"),
+        "converged": converged, "stable": run.get("stable"), "negative_eigenvalues": run.get("negative_eigenvalues"),
+        "energy": {"total": E, "per_area": E / area, "per_2h_area": E / (2 * h * area),
+                   "stretching_minimum": h * f1min * area, "excess_over_stretching_minimum": E - h * f1min * area},
+        "constraint_residual": {"max": diag["constraint_residual"]["centroid_max"], "L2": diag["constraint_residual"]["L2"]},
+        "det_F": diag["det_F"], "midsurface": diag["midsurface"], "thickness_profiles": diag["thickness_profiles"],
+        "support_reaction_max": diag["support_reaction_max"], "error": run.get("error"),
+        "files": {"midsurface": "midsurface.csv"},
+    }
+    write_summary(folder, summary, comm=comm)
+    prob.destroy()
+    return summary
+
+
+def _shape_2d(P, reference) -> dict:
+    """Mid-surface vertices of a 2D solution on rank 0 (bcast of the scalars), sphere fit (a flat
+    sheet has none: radius inf, like the 3D diagnostics), shape error against ``reference``."""
+    from solver import diagnostics, output
+
+    ref_xy, def_xyz = output.vertex_values(P.y)
+    ref_xy = output.gather_rows(ref_xy, P.comm)
+    def_xyz = output.gather_rows(def_xyz, P.comm)
+    out: dict = {}
+    if P.comm.rank == 0:
+        try:
+            fit = diagnostics.fit_sphere(def_xyz)
+            out["midsurface"] = {"sphere_radius": fit["radius"], "sphere_center": fit["center"],
+                                 "sphere_rms": fit["rms"], "sphere_max_dev": fit["max_dev"]}
+        except ValueError:
+            out["midsurface"] = {"sphere_radius": float("inf"), "sphere_center": None, "sphere_rms": None,
+                                 "sphere_max_dev": None, "flat": True}
+        xs = ref_xy[:, 0]
+        out["midsurface"]["end_gap"] = diagnostics.end_gap(ref_xy, def_xyz, float(xs.min()), float(xs.max()))
+        exact = reference.shape(ref_xy[:, 0], ref_xy[:, 1])
+        al = diagnostics.rigid_align(def_xyz, exact)
+        out["shape_error"] = {"rms": al["rms"], "max": al["max"]}
+    out = P.comm.bcast(out, root=0)
+    return {"ref_xy": ref_xy, "def_xyz": def_xyz, **out}
+
+
+def _solve_2d_damped(P, label: str, relax: float = 0.5, max_outer: int = 200):
+    """``Sheet2D.solve``'s outer loop with a relaxed moment lag ȳ ← ȳ + θ(y − ȳ) (θ = ``relax``).
+
+    Near the flat-to-curved transition the plain lag (θ = 1) can cycle between two states
+    (measured: the lag change stays at 2.87e-2 for 40 loops at h = 0.02); relaxation makes the
+    fixed point attractive. The fixed point is the same (ȳ = y), so the solution is the C0-IP
+    solution of ``Sheet2D``. The AL update is Sheet2D's (λ ← λ + κ·2h·P_Q(det C − 1)).
+    Adapter over Sheet2D's attributes (wish: a ``relax`` option in Sheet2D.solve).
+    """
+    import dataclasses as dc
+
+    from solver.mpiutils import allmax
+    from solver.newton import NewtonError
+
+    o = P.opts
+    kap = float(P.kappa.value) * 2 * float(P.h.value)
+    its, viol, change = 0, 0.0, 0.0
+    P.y_lag.x.array[:] = P.y.x.array
+    P.y_lag.x.scatter_forward()
+    for k in range(max_outer):
+        res = P.newton.solve(f"{label} outer {k}")
+        its += res.iterations
+        ymax = allmax(float(np.abs(P.y.x.array).max(initial=0.0)), P.comm)
+        change = allmax(float(np.abs(P.y.x.array - P.y_lag.x.array).max(initial=0.0)), P.comm) / (1 + ymax)
+        if P.constrained:
+            P._project_g()
+            viol = allmax(float(np.abs(P._gproj.x.array).max(initial=0.0)), P.comm)
+        if viol <= o.al_tol and change <= o.lag_tol:
+            break
+        if P.constrained and viol > o.al_tol:
+            P.lam.x.array[:] += kap * P._gproj.x.array
+            P.lam.x.scatter_forward()
+        P.y_lag.x.array[:] += relax * (P.y.x.array - P.y_lag.x.array)
+        P.y_lag.x.scatter_forward()
+    else:
+        raise NewtonError(f"{label}: damped outer loop did not converge in {max_outer} loops "
+                          f"(constraint {viol:.3e}, lag change {change:.3e})")
+    print0(f"[{label}] converged after {k + 1} damped outer loops", comm=P.comm)
+    P.y_lag.x.array[:] = P.y.x.array
+    P.y_lag.x.scatter_forward()
+    return dc.replace(res, iterations=its)
+
+
+def solve_2d_point(folder: Path, model: str, h: float, nx: int, ny: int, cfg: StudyConfig,
+                   length: float | None = None, comm=MPI.COMM_WORLD) -> dict:
+    """Solve a 2D model on the segment (``solver.sheet2d.Sheet2D``; the model's sphere as the start).
+
+    A thin adapter around the public pieces of ``solver.sheet2d`` (``run_ribbon`` solves only the
+    full ribbon): same mesh helper, support, start, diagnostics; the segment's length replaces ℓ.
+    """
+    import dolfinx
+
+    from solver.newton import NewtonOptions
+    from solver.output import write_midsurface_csv, write_summary
+    from solver.sheet2d import MODELS, Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+
+    name = model[3:]
+    L = cfg.L if length is None else length
+    t0 = time.perf_counter()
+    em = MODELS[name][0]
+    ref = SphereRibbon(cfg.s0, cfg.s, model=em)
+    # stretching only is degenerate (every isometric immersion of C0 is a minimiser: the Hessian is
+    # singular along infinitesimal isometries, Newton converges linearly); the energy is
+    # flat along those directions: a residual of 1e-3 h (the Newton creeps along the valley) suffices
+    nopts = NewtonOptions(verbose=False, max_it=400) if MODELS[name][2] else \
+        NewtonOptions(verbose=False, max_it=200, atol=1e-3 * h)
+    # (for the same reason the AL of the stretch model is stopped at max|P_Q(det C - 1)| <= 1e-4: measured
+    # at h = 0.03, its energy then equals the exact minimum h f1min |S| to 2e-7 relative)
+    opts = Sheet2DOptions(model=name, h=h, s0=cfg.s0, s=cfg.s, degree=2, prefix=_prefix("p"), al_max=20,
+                          newton=nopts,
+                          al_tol=1e-9 if MODELS[name][2] else 1e-4)
+    msh = ribbon_mesh(comm, L, nx, ny)
+    P = Sheet2D(msh, opts, support=ribbon_support(L))
+    print0(f"[thickness] {model} h = {h:g}: {nx}x{ny} cells, {P.num_dofs()} dofs", comm=comm)
+    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
+    converged, err, res, damped = True, None, None, False
+    try:
+        res = P.solve(f"{model} h={h:g}")
+    except Exception as e:  # noqa: BLE001
+        if "outer loop did not converge" in str(e) and P.bending:
+            print0(f"[thickness] {model} h = {h:g}: {e} -> retrying with a damped moment lag", comm=comm)
+            damped = True
+            try:
+                res = _solve_2d_damped(P, f"{model} h={h:g} damped")
+            except Exception as e2:  # noqa: BLE001
+                converged, err = False, str(e2)
+        else:
+            converged, err = False, str(e)
+        if not converged:
+            print0(f"[thickness] {model} h = {h:g} FAILED: {err}", comm=comm)
+    en = P.energies()
+    cons = P.constraint_residual()
+    shp = _shape_2d(P, ref)
+    write_midsurface_csv(folder, shp["ref_xy"], shp["def_xyz"], comm=comm, gathered=True)
+    area = L * 1.0
+    summary = {
+        "scene": {"name": "sphere_ribbon_segment", "length": L, "width": 1.0, "nx": nx, "ny": ny, "degree": 2,
+                  "start": "sphere", "perturbation": {"amplitude": 1e-3, "seed": 2026}},
+        "model": model, "h": h, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.num_dofs()},
+        "wall_time_s": {"total": time.perf_counter() - t0, **{k: v for k, v in P.timings.items()}},
+        "continuation_steps": 1, "newton_iterations": res.iterations if res else None,
+        "converged": converged, "stable": res.stable if res else None,
+        "negative_eigenvalues": res.negative_eigenvalues if res else None,
+        "energy": {**en, "per_area": en["total"] / area},
+        "constraint_residual": cons, "midsurface": shp.get("midsurface", {}),
+        "reference": {"ribbon": ref.summary(), "shape_error": shp.get("shape_error")},
+        "damped_lag": damped, "error": err, "files": {"midsurface": "midsurface.csv"},
+    }
+    write_summary(folder, summary, comm=comm)
+    P.destroy()
+    del msh
+    _ = dolfinx
+    return summary
+
+
+# ====================================================================== critical thickness
+def _bisect(evaluate, lo: float, hi: float, rtol: float, log) -> dict:
+    """Bisection in log h: ``evaluate(h) -> bool`` (flat stable); lo unstable, hi stable expected."""
+    states = []
+    s_hi = evaluate(hi)
+    states.append((hi, s_hi))
+    while not s_hi and hi < 0.3:  # widen upwards until flat is stable
+        lo, hi = hi, hi * 3
+        s_hi = evaluate(hi)
+        states.append((hi, s_hi))
+    s_lo = evaluate(lo)
+    states.append((lo, s_lo))
+    while s_lo and s_hi and lo > 3e-4:  # widen downwards until flat is unstable
+        hi, lo = lo, lo / 3
+        s_lo = evaluate(lo)
+        states.append((lo, s_lo))
+    if not s_hi or s_lo:
+        log(f"[thickness] critical: no bracket found (stable at lo = {lo:g}: {s_lo}, at hi = {hi:g}: {s_hi})")
+        return {"bracket": None, "h_critical": None, "states": states}
+    while hi / lo > 1 + rtol:
+        hm = math.sqrt(hi * lo)
+        st = evaluate(hm)
+        states.append((hm, st))
+        if st:
+            hi = hm
+        else:
+            lo = hm
+    return {"bracket": [lo, hi], "h_critical": math.sqrt(lo * hi), "states": states}
+
+
+def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
+    """Critical thickness of the flat segment in 3D (mirror-symmetric mesh, no perturbation)."""
+    from solver.output import write_summary
+    from solver.slab3d import SlabOptions, ribbon_problem
+
+    t0 = time.perf_counter()
+    lo, hi = cfg.crit_bracket
+    prob = ribbon_problem(cfg.L, cfg.crit_size, cfg.crit_layers,
+                          SlabOptions(s0=cfg.s0, s=cfg.s, h=hi, kappa=cfg.kappa, perturbation=0.0, verbose=False,
+                                      prefix=_prefix("c")), comm=comm)
+    prob.start_flat()
+    prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
+    rec = []
+
+    def evaluate(h):
+        st = prob.flat_state(h)
+        rec.append(st)
+        print0(f"[thickness] critical 3d: h = {h:.5g}: negative pivots {st['negative_eigenvalues']} "
+               f"(10κ: {st['negative_eigenvalues_10kappa']})", comm=comm)
+        return bool(st["stable"])
+
+    # evaluate from thick to thin (each flat state starts from the previous one)
+    out = _bisect(evaluate, lo, hi, cfg.crit_rtol, lambda s: print0(s, comm=comm))
+    summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "size": cfg.crit_size,
+                         "layers": cfg.crit_layers, "kappa": cfg.kappa}, "model": "3d", "s0": cfg.s0, "s": cfg.s,
+               "dofs": prob.dofs(), "converged": True, "bracket_found": out["bracket"] is not None, "critical": out,
+               "states": rec,
+               "wall_time_s": {"total": time.perf_counter() - t0}}
+    write_summary(folder, summary, comm=comm)
+    prob.destroy()
+    return summary
+
+
+def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
+    """Critical thickness of the flat segment for a 2D model: flat start without perturbation,
+    continuation in s to the target at the largest h (saddle escape off: the iterates stay planar
+    by the z → −z symmetry), then one solve per h of the bisection and its inertia."""
+    from solver import continuation as cont
+    from solver.newton import NewtonOptions
+    from solver.output import write_summary
+    from solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+
+    t0 = time.perf_counter()
+    lo, hi = cfg.crit_bracket
+    name = model[3:]
+    opts = Sheet2DOptions(model=name, h=hi, s0=cfg.s0, s=cfg.s, degree=2, prefix=_prefix("q"),
+                          newton=NewtonOptions(verbose=False, escape_saddles=False, max_it=400))
+    msh = ribbon_mesh(comm, cfg.L, nx, ny)
+    P = Sheet2D(msh, opts, support=ribbon_support(cfg.L))
+    P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=0.0)
+    P.s.value = cfg.s0
+    state = [P.y] + ([P.lam] if P.constrained else [])
+    cont.continuation(lambda: P.solve(f"{model} flat s={float(P.s.value):.3g}"), P.s, cfg.s, state=state,
+                      step=0.25, label="flat-s", comm=comm)
+    rec = []
+
+    def evaluate(h):
+        P.h.value = h
+        if P.constrained:  # the multiplier scales like the stretching energy (∝ h)
+            P.lam.x.array[:] *= h / rec[-1]["h"] if rec else 1.0
+        r = P.solve(f"{model} flat h={h:.4g}")
+        zmax = comm.allreduce(float(np.abs(P.y.x.array.reshape(-1, 3)[:, 2]).max(initial=0.0)), op=MPI.MAX)
+        rec.append({"h": h, "negative_eigenvalues": r.negative_eigenvalues, "null_pivots": r.zero_pivots,
+                    "stable": r.stable, "z_max": zmax, "newton_iterations": r.iterations})
+        print0(f"[thickness] critical {model}: h = {h:.5g}: negative pivots {r.negative_eigenvalues}, "
+               f"null {r.zero_pivots}, max|z| {zmax:.1e}", comm=comm)
+        return bool(r.stable)
+
+    out = _bisect(evaluate, lo, hi, cfg.crit_rtol, lambda s: print0(s, comm=comm))
+    summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "nx": nx, "ny": ny, "degree": 2},
+               "model": model, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.num_dofs()},
+               "converged": True, "bracket_found": out["bracket"] is not None, "critical": out, "states": rec,
+               "wall_time_s": {"total": time.perf_counter() - t0}}
+    write_summary(folder, summary, comm=comm)
+    P.destroy()
+    return summary
+
+
+# ====================================================================== the study
+def plan(cfg: StudyConfig) -> list[tuple[str, dict]]:
+    """The points of the study, (key, how to solve it), thick to thin (cheap points first)."""
+    pts = []
+    hs = sorted(cfg.hs, reverse=True)
+    for h in hs:
+        size = cfg.size3d(h)
+        nx, ny = cfg.cells2d(size)
+        for m in cfg.models:
+            spec = {"model": m, "h": h, "size": size, "layers": cfg.layers, "nx": nx, "ny": ny}
+            pts.append((point_key(m, h), spec))
+    if cfg.critical:
+        nx, ny = cfg.cells2d(cfg.crit_size)
+        for m in ("3d", "2d-blended", "2d-blended-free"):
+            if m in cfg.models:
+                pts.append((f"critical_{m}", {"model": m, "critical": True, "nx": nx, "ny": ny}))
+    if cfg.refine:
+        h = min(hs)
+        size = cfg.size3d(h)
+        nx, ny = cfg.cells2d(size)
+        for m in cfg.models:
+            spec = {"model": m, "h": h, "size": size * cfg.refine_factor if m == "3d" else size, "layers": cfg.layers,
+                    "nx": 2 * nx, "ny": 2 * ny}
+            pts.append((point_key(m, h, "fine"), spec))
+        if "3d" in cfg.models:
+            pts.append((point_key("3d", h, "layers"), {"model": "3d", "h": h, "size": size, "layers": cfg.layers + 1}))
+    return pts
+
+
+def run_study(out: str | Path, cfg: StudyConfig, comm=MPI.COMM_WORLD, analyse_only: bool = False) -> dict:
+    """Solve every point not yet on disk, then compare (tables, figures, ``results.json`` in ``out``)."""
+    cfg.validate()
+    out = Path(out)
+    store = PointStore(out)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1, default=list) + "\n")
+    comm.Barrier()
+    specs = dict(plan(cfg))
+    t0 = time.perf_counter()
+
+    def solve(key: str, folder: Path) -> dict:
+        sp = specs[key]
+        m = sp["model"]
+        t = time.perf_counter()
+        if sp.get("critical"):
+            res = critical_3d(folder, cfg, comm) if m == "3d" else critical_2d(folder, m, sp["nx"], sp["ny"], cfg, comm)
+        elif m == "3d":
+            res = solve_3d_point(folder, sp["h"], sp["size"], sp["layers"], cfg, comm=comm)
+        else:
+            res = solve_2d_point(folder, m, sp["h"], sp["nx"], sp["ny"], cfg, comm=comm)
+        print0(f"[thickness] {key}: done in {time.perf_counter() - t:.1f} s (study {time.perf_counter() - t0:.0f} s)",
+               comm=comm)
+        return res
+
+    if not analyse_only:
+        run_points(list(specs), solve, store, log=lambda s: print0(s, comm=comm))
+    results = None
+    if comm.rank == 0:
+        results = analyse(out, cfg, specs)
+    return comm.bcast(results, root=0)
+
+
+# ====================================================================== analysis (rank 0)
+def _profile_predictions(prof: dict, H: float, K: float) -> dict:
+    """Compare one 3D profile with eq. phi_powers (J = 1 and measured J) and φ = x₃."""
+    x3 = np.asarray(prof["x3"])
+    phi = np.asarray(prof["phi"])
+    J = prof["J"]
+    h = float(x3.max())
+    kl_free = kl_profile(x3, H, K, J)
+    kl_paper = kl_profile(x3, H, K, 1.0)
+    thick = float(phi[-1] - phi[0])
+    pred_paper = 2 * h + (2 / 3) * h ** 3 * (6 * H ** 2 - K)
+    pred_free = 2 * h / J + (2 / 3) * h ** 3 * (6 * H ** 2 - K) / J ** 3
+    return {"x": prof["x"], "y": prof["y"], "J": J, "phi_prime0": prof["phi_prime0"], "inv_J": 1 / J,
+            "phi_quadratic": prof["phi_quadratic"], "pred_quadratic_free": -H / J ** 2, "pred_quadratic_paper": -H,
+            "dev_kl_free": float(np.max(np.abs(phi - kl_free))), "dev_kl_paper": float(np.max(np.abs(phi - kl_paper))),
+            "dev_classical": float(np.max(np.abs(phi - x3))),
+            "thickness_2h_prime": thick, "thickness_pred_free": pred_free, "thickness_pred_paper": pred_paper,
+            "thickness_err_free": thick - pred_free, "thickness_err_paper": thick - pred_paper,
+            "max_tangential_offset": prof.get("max_tangential_offset")}
+
+
+def _orientation(mid: dict, ref_def: tuple) -> float:
+    """+1 if the sphere's centre lies on the −ν side (ν = ∂ₓf×∂ᵧf/|·|, H = +1/R), −1 otherwise."""
+    ref, X = ref_def
+    c = np.asarray(mid.get("sphere_center") or [0, 0, 0], float)
+    # normal at the vertex nearest the centre of S by a local plane fit of the deformed neighbours
+    i = np.argmin(np.sum((ref - ref.mean(axis=0)) ** 2, axis=1))
+    d = np.sum((ref - ref[i]) ** 2, axis=1)
+    nb = np.argsort(d)[:12]
+    A = np.c_[ref[nb] - ref[i], np.ones(len(nb))]
+    coef, *_ = np.linalg.lstsq(A, X[nb], rcond=None)
+    nu = np.cross(coef[0], coef[1])
+    nu /= np.linalg.norm(nu)
+    return 1.0 if (X[i] - c) @ nu > 0 else -1.0
+
+
+def analyse(out: Path, cfg: StudyConfig, specs: dict | None = None) -> dict:
+    """Tables, figures and ``results.json`` from the stored points (rank 0 only; numpy/matplotlib)."""
+    out = Path(out)
+    store = PointStore(out)
+    specs = specs if specs is not None else dict(plan(cfg))
+    L = cfg.L
+    ribs = {"paper": SphereRibbon(cfg.s0, cfg.s, model=AREA_PRESERVING),
+            "free": SphereRibbon(cfg.s0, cfg.s, model=FREE_THICKNESS)}
+    f1 = {k: float(min_stretching_density(cfg.s0, cfg.s, m)) for k, m in (("paper", AREA_PRESERVING), ("free", FREE_THICKNESS))}
+    f3 = {k: r.densities()["f3"] for k, r in ribs.items()}
+
+    def load(key):
+        return store.load(key) if store.done(key) else None
+
+    def mid(key):
+        return read_midsurface(store.folder(key) / "midsurface.csv")
+
+    hs = sorted(cfg.hs, reverse=True)
+    rows_e, rows_d, rows_r, rows_p, rows_t = [], [], [], [], []
+    for h in hs:
+        pts = {m: load(point_key(m, h)) for m in cfg.models}
+        e = {m: (p["energy"]["per_area"] if p else float("nan")) for m, p in pts.items()}
+        row = {"h": h, **{f"E/A {m}": e[m] for m in cfg.models}}
+        for m in MODELS_2D:
+            if m in e and "3d" in e:
+                row[f"3d - {m}"] = e["3d"] - e[m]
+        row["h f1 (free)"] = h * f1["free"]
+        row["h f1 (paper)"] = h * f1["paper"]
+        row["h^3 f3 (free)"] = h ** 3 * f3["free"]
+        if pts.get("3d"):
+            row["3d excess"] = e["3d"] - h * f1["free"]
+            row["3d excess / h^3 f3"] = row["3d excess"] / (h ** 3 * f3["free"])
+        rows_e.append(row)
+        # (b) distances
+        drow = {"h": h}
+        if pts.get("3d"):
+            r3, X3 = mid(point_key("3d", h))
+            for m in MODELS_2D:
+                if pts.get(m):
+                    r2, X2 = mid(point_key(m, h))
+                    drow[f"3d-{m} rms"] = surface_distance(r3, X3, r2, X2)["rms"]
+            for k, rib in ribs.items():
+                al = __import__("solver.diagnostics", fromlist=["rigid_align"]).rigid_align(X3, rib.shape(r3[:, 0], r3[:, 1]))
+                drow[f"3d-sphere {k} rms"] = al["rms"]
+        for m in MODELS_2D:
+            if pts.get(m):
+                r2, X2 = mid(point_key(m, h))
+                rib = ribs["free"] if m.endswith("free") else ribs["paper"]
+                from solver.diagnostics import rigid_align
+                drow[f"{m}-own sphere rms"] = rigid_align(X2, rib.shape(r2[:, 0], r2[:, 1]))["rms"]
+        rows_d.append(drow)
+        # (e) radii
+        rrow = {"h": h}
+        for m in cfg.models:
+            rrow[f"R {m}"] = pts[m]["midsurface"].get("sphere_radius") if pts.get(m) else None
+            rrow[f"sphere rms {m}"] = pts[m]["midsurface"].get("sphere_rms") if pts.get(m) else None
+        rows_r.append(rrow)
+        # (c), (d) profiles
+        p3 = pts.get("3d")
+        if p3 and p3.get("thickness_profiles"):
+            R3 = p3["midsurface"].get("sphere_radius") or float("inf")
+            sign = _orientation(p3["midsurface"], mid(point_key("3d", h))) if np.isfinite(R3) else 1.0
+            H, K = sign / R3, 1 / R3 ** 2
+            for prof in p3["thickness_profiles"]:
+                c = _profile_predictions(prof, H, K)
+                rows_p.append({"h": h, **c})
+            rows_t.append({"h": h, **{k: np.mean([r[k] for r in rows_p if r["h"] == h]) for k in
+                                      ("J", "thickness_2h_prime", "thickness_pred_free", "thickness_pred_paper",
+                                       "thickness_err_free", "thickness_err_paper")}})
+    res: dict[str, Any] = {"config": dataclasses.asdict(cfg), "energy": rows_e, "distance": rows_d, "radius": rows_r,
+                           "profiles": rows_p, "thickness": rows_t,
+                           "reference": {"R_paper": ribs["paper"].R, "R_free": ribs["free"].R, "f1": f1, "f3": f3,
+                                         "J_free": float(rho(cfg.s0, cfg.s)) ** (1 / 6)}}
+    # ---------------- fitted slopes (finest 3 levels) and figures
+    hh = [r["h"] for r in rows_e]
+    slopes = {}
+    figs = {}
+    ser = {}
+    for m in MODELS_2D:
+        k = f"3d - {m}"
+        if any(k in r for r in rows_e):
+            ser[f"|E3d - E {m}|/A"] = (hh, [r.get(k, np.nan) for r in rows_e])
+    if any("3d excess" in r for r in rows_e):
+        ser["E3d/A - h f1min (free)"] = (hh, [r.get("3d excess", np.nan) for r in rows_e])
+        ser["h^3 f3 (free, analytic)"] = (hh, [r["h^3 f3 (free)"] for r in rows_e])
+    if ser:
+        slopes["energy"] = loglog_plot(out / "energy.png", ser, "h", "energy per unit area",
+                                       "(a) 3D vs 2D: energy per unit area differences")
+        figs["energy"] = "energy.png"
+    ser = {k: (hh, [r.get(k, np.nan) for r in rows_d]) for k in rows_d[0] if k != "h"} if rows_d else {}
+    if ser:
+        slopes["distance"] = loglog_plot(out / "distance.png", ser, "h", "rms distance after rigid alignment",
+                                         "(b) mid-surface distances")
+        figs["distance"] = "distance.png"
+    if rows_p:
+        hp = sorted({r["h"] for r in rows_p}, reverse=True)
+        agg = lambda k: [np.max([abs(r[k]) for r in rows_p if r["h"] == h]) for h in hp]  # noqa: E731
+        ser = {"max|phi3d - phiKL(J)|": (hp, agg("dev_kl_free")), "max|phi3d - phiKL(J=1)|": (hp, agg("dev_kl_paper")),
+               "max|phi3d - x3|": (hp, agg("dev_classical")),
+               "|phi'(0) - 1/J|": (hp, [np.max([abs(r["phi_prime0"] - r["inv_J"]) for r in rows_p if r["h"] == h]) for h in hp])}
+        slopes["profile"] = loglog_plot(out / "profile.png", ser, "h", "deviation", "(c) through-thickness profile")
+        figs["profile"] = "profile.png"
+        ht = [r["h"] for r in rows_t]
+        ser = {"|2h' - pred free|": (ht, [r["thickness_err_free"] for r in rows_t]),
+               "|2h' - pred paper|": (ht, [r["thickness_err_paper"] for r in rows_t])}
+        slopes["thickness"] = loglog_plot(out / "thickness.png", ser, "h", "thickness error", "(d) deformed thickness 2h'")
+        figs["thickness"] = "thickness.png"
+        _profile_figure(out / "profiles_phi.png", rows_p, store, hs)
+        figs["profiles_phi"] = "profiles_phi.png"
+    ser = {}
+    for m, key in (("3d", "free"), ("2d-blended", "paper"), ("2d-blended-free", "free")):
+        if m in cfg.models:
+            ser[f"R {m} - R0 ({key})"] = (hh, [(r.get(f"R {m}") or np.nan) - ribs[key].R for r in rows_r])
+    if ser:
+        slopes["radius"] = loglog_plot(out / "radius.png", ser, "h", "R(h) - R(h->0)", "(e) sphere radius")
+        figs["radius"] = "radius.png"
+    res["slopes"] = slopes
+    res["figures"] = figs
+    # ---------------- refinement at the smallest h
+    res["refinement"] = _refinement(store, cfg, min(hs))
+    # ---------------- critical thicknesses
+    crit = {}
+    for m in ("3d", "2d-blended", "2d-blended-free"):
+        p = load(f"critical_{m}")
+        if p:
+            crit[m] = {"bracket": p["critical"]["bracket"], "h_critical": p["critical"]["h_critical"],
+                       "mesh": p["scene"], "dofs": p["dofs"]}
+    res["critical"] = crit
+    res["tables"] = write_tables(out, res, cfg)
+    (out / "results.json").write_text(json.dumps(_clean(res), indent=1) + "\n")
+    return _clean(res)
+
+
+def _profile_figure(path: Path, rows_p: list, store: PointStore, hs: Sequence[float]) -> None:
+    """φ(x₃)/h − x₃/h (the deviation from the classical profile) of 3D vs eq. phi_powers, per h."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for h in hs:
+        p = store.load(point_key("3d", h)) if store.done(point_key("3d", h)) else None
+        if not p or not p.get("thickness_profiles"):
+            continue
+        prof = p["thickness_profiles"][len(p["thickness_profiles"]) // 2]
+        c = [r for r in rows_p if r["h"] == h and abs(r["y"] - prof["y"]) < 1e-12][0]
+        x3, phi = np.asarray(prof["x3"]), np.asarray(prof["phi"])
+        ln = ax.plot(x3 / h, (phi - x3) / h, "o", label=f"3D h={h:g}")[0]
+        z = np.linspace(-1, 1, 41) * h
+        H = -c["pred_quadratic_paper"]
+        K = H ** 2
+        ax.plot(z / h, (kl_profile(z, H, K, c["J"]) - z) / h, "-", color=ln.get_color(), label=f"KL(J) h={h:g}")
+    ax.axhline(0, color="k", lw=0.8, label="classical φ = x₃")
+    ax.set_xlabel("x₃/h")
+    ax.set_ylabel("(φ − x₃)/h")
+    ax.set_title("(c) φ(x₃) at (L/2, 1/2): 3D vs eq. phi_powers with J")
+    ax.legend(fontsize=7)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _refinement(store: PointStore, cfg: StudyConfig, h: float) -> list[dict]:
+    """|Q(coarse) − Q(fine)| at the smallest h, for each model and quantity."""
+    rows = []
+    for m, variant in [(m, v) for m in cfg.models for v in ("fine", "layers")]:
+        a, b = point_key(m, h), point_key(m, h, variant)
+        if not (store.done(a) and store.done(b)):
+            continue
+        pa, pb = store.load(a), store.load(b)
+        row = {"model": m, "refined": "in-plane" if variant == "fine" else "layers +1", "h": h,
+               "E/A coarse": pa["energy"]["per_area"], "E/A fine": pb["energy"]["per_area"],
+               "dE/A": abs(pa["energy"]["per_area"] - pb["energy"]["per_area"]),
+               "R coarse": pa["midsurface"].get("sphere_radius"), "R fine": pb["midsurface"].get("sphere_radius")}
+        if row["R coarse"] and row["R fine"]:
+            row["dR"] = abs(row["R coarse"] - row["R fine"])
+        ra, Xa = read_midsurface(store.folder(a) / "midsurface.csv")
+        rb, Xb = read_midsurface(store.folder(b) / "midsurface.csv")
+        row["surface rms coarse-fine"] = surface_distance(ra, Xa, rb, Xb)["rms"]
+        if m == "3d" and pa.get("thickness_profiles") and pb.get("thickness_profiles"):
+            row["dphi'(0)"] = max(abs(u["phi_prime0"] - v["phi_prime0"]) for u, v in
+                                  zip(pa["thickness_profiles"], pb["thickness_profiles"]))
+        rows.append(row)
+    return rows
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(float(obj)) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def write_tables(out: Path, res: dict, cfg: StudyConfig) -> str:
+    """All tables as one Markdown file ``tables.md`` (also returned)."""
+    md = [f"# h-study tables (segment L = {cfg.L:.4g}, s0 = {cfg.s0}, s = {cfg.s})\n"]
+    r = res["reference"]
+    md.append(f"h → 0 references: R paper {r['R_paper']:.6f}, R free {r['R_free']:.6f}; f1min paper {r['f1']['paper']:.6f}, "
+              f"free {r['f1']['free']:.6f}; f3 paper {r['f3']['paper']:.6f}, free {r['f3']['free']:.6f}; "
+              f"J free {r['J_free']:.6f}.\n")
+    sec = [("(a) energy per unit area", "energy"), ("(b) rms distances after rigid alignment", "distance"),
+           ("(e) sphere radius", "radius")]
+    for title, k in sec:
+        rows = res[k]
+        if rows:
+            cols = list(dict.fromkeys(c for row in rows for c in row))
+            md.append(f"## {title}\n\n" + markdown_table(rows, cols))
+    if res["profiles"]:
+        cols = ["h", "y", "J", "phi_prime0", "inv_J", "phi_quadratic", "pred_quadratic_free", "dev_kl_free",
+                "dev_kl_paper", "dev_classical"]
+        md.append("## (c) through-thickness profiles at (L/2, y)\n\n" + markdown_table(res["profiles"], cols))
+        cols = ["h", "J", "thickness_2h_prime", "thickness_pred_free", "thickness_pred_paper", "thickness_err_free",
+                "thickness_err_paper"]
+        md.append("## (d) deformed thickness 2h' (mean over the sample points)\n\n" + markdown_table(res["thickness"], cols))
+    if res.get("slopes"):
+        lines = ["## fitted slopes (finest 3 levels)\n"]
+        for fig, d in res["slopes"].items():
+            for lab, v in d.items():
+                lines.append(f"- {fig}: {lab}: {v:.3f}" if v is not None and np.isfinite(v) else f"- {fig}: {lab}: n/a")
+        md.append("\n".join(lines) + "\n")
+    if res["refinement"]:
+        cols = list(dict.fromkeys(c for row in res["refinement"] for c in row))
+        md.append("## refinement at the smallest h (discretisation error)\n\n" + markdown_table(res["refinement"], cols))
+    if res["critical"]:
+        rows = [{"model": m, "h_c": v["h_critical"], "bracket": v["bracket"], "mesh": v["mesh"]} for m, v in res["critical"].items()]
+        md.append("## critical thickness of the flat state\n\n" + markdown_table(rows, ["model", "h_c", "bracket", "mesh"]))
+    text = "\n".join(md)
+    (out / "tables.md").write_text(text)
+    return text
+
+
+# ====================================================================== segment vs full ribbon
+def segment_check(out: str | Path, h: float, cfg: StudyConfig, comm=MPI.COMM_WORLD,
+                  lengths: dict | None = None) -> dict:
+    """How much the segment reduction changes what the study reports, at one h.
+
+    Solves, at the study's mesh size for h, the 3D slab and the free-thickness 2D model on segments
+    of several lengths (default: 3D on L and 2L; 2D also on the full ribbon ℓ — a full 3D ribbon
+    at the study's resolution is ~10× the dofs of L = 1, beyond this machine), and reports E/A, R,
+    the 3D − 2D energy difference per length and the wall-time ratios. Points are stored like the
+    study's (resumable)."""
+    out = Path(out)
+    store = PointStore(out)
+    ell = SphereRibbon(cfg.s0, cfg.s).ell
+    L = cfg.L
+    lengths = lengths or {"3d": [L, 2 * L], "2d-blended-free": [L, 2 * L, ell]}
+    size = cfg.size3d(h)
+    specs = {}
+    for m, Ls in lengths.items():
+        for Lk in Ls:
+            tag = "full" if abs(Lk - ell) < 1e-9 else f"L{Lk:.4g}"
+            key = point_key(m, h, tag) if abs(Lk - L) > 1e-12 else point_key(m, h)
+            nx, ny = cfg.cells2d(size, Lk)
+            specs[key] = (m, Lk, nx, ny)
+
+    def solve(key, folder):
+        m, Lk, nx, ny = specs[key]
+        if m == "3d":
+            return solve_3d_point(folder, h, size, cfg.layers, cfg, length=Lk, comm=comm)
+        return solve_2d_point(folder, m, h, nx, ny, cfg, length=Lk, comm=comm)
+
+    pts = run_points(list(specs), solve, store, log=lambda s: print0(s, comm=comm))
+    res = {}
+    if comm.rank == 0:
+        rows = []
+        allL = sorted({Lk for (_, Lk, _, _) in specs.values()})
+        t_ref = {}
+        for Lk in allL:
+            row = {"L": Lk}
+            for key, (m, L2, _, _) in specs.items():
+                if L2 != Lk or not pts.get(key):
+                    continue
+                p = pts[key]
+                row[f"E/A {m}"] = p["energy"]["per_area"]
+                row[f"R {m}"] = p["midsurface"].get("sphere_radius")
+                row[f"dofs {m}"] = sum(v for v in p["dofs"].values() if isinstance(v, (int, float)))
+                t = p["wall_time_s"]["total"]
+                t_ref.setdefault(m, t)
+                row[f"time {m} (s)"] = t
+                row[f"cost ratio {m}"] = t / t_ref[m]
+            if "E/A 3d" in row and "E/A 2d-blended-free" in row:
+                row["E/A 3d - 2d-free"] = row["E/A 3d"] - row["E/A 2d-blended-free"]
+            rows.append(row)
+        res = {"h": h, "size": size, "rows": rows}
+        cols = list(dict.fromkeys(c for row in rows for c in row))
+        (out / "segment_check.md").write_text(f"# segment length check, h = {h}, 3D size {size:.4g} (ℓ = {ell:.4f})\n\n"
+                                              + markdown_table(rows, cols))
+        (out / "segment_check.json").write_text(json.dumps(_clean(res), indent=1) + "\n")
+    return comm.bcast(res, root=0)
+
+
+# ====================================================================== command line
+#: the CI-sized study (tests/test_thickness_study.py, ``--quick``): two thicknesses in the curved regime
+QUICK = dict(hs=(0.01, 0.007), size_fixed=0.07, refine=False, critical=False, size2d_ratio=1.0,
+             models=("3d", "2d-blended", "2d-blended-free"))
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The arguments of ``nemablend study thickness`` and of ``demos/thickness_study.py``."""
+    ap.add_argument("--out", default="results/thickness", help="study folder (points are reused when rerun)")
+    ap.add_argument("--hs", type=float, nargs="+", default=None, help="half-thicknesses (default 0.03 … 0.0025)")
+    ap.add_argument("--length", default="1.0", help="segment length L, or 'full' for the ribbon's ℓ")
+    ap.add_argument("--models", nargs="+", default=list(ALL_MODELS), choices=list(ALL_MODELS))
+    ap.add_argument("--size-factor", type=float, default=0.5, help="3D size = factor·√(hR)")
+    ap.add_argument("--size-max", type=float, default=0.125)
+    ap.add_argument("--size", type=float, default=None, help="one 3D size for all h (overrides the rule)")
+    ap.add_argument("--layers", type=int, default=1)
+    ap.add_argument("--no-refine", action="store_true", help="skip the refinement at the smallest h")
+    ap.add_argument("--no-critical", action="store_true", help="skip the critical-thickness bisections")
+    ap.add_argument("--crit-size", type=float, default=0.1)
+    ap.add_argument("--crit-rtol", type=float, default=0.05)
+    ap.add_argument("--segment-check", type=float, default=None, metavar="H",
+                    help="also compare segment and full ribbon at this h (3D and 2D free-thickness)")
+    ap.add_argument("--quick", action="store_true", help="the CI-sized study: h = 0.01, 0.007, 3D size 0.07, no stretch model, no bisection/refinement")
+    ap.add_argument("--analyse-only", action="store_true", help="only recompute tables/figures from stored points")
+
+
+def config_from_args(a: argparse.Namespace) -> StudyConfig:
+    kw: dict[str, Any] = {}
+    if a.quick:
+        kw.update(QUICK)
+    if a.hs:
+        kw["hs"] = tuple(a.hs)
+    kw["length"] = None if str(a.length) == "full" else float(a.length)
+    if not a.quick or a.models != list(ALL_MODELS):
+        kw["models"] = tuple(a.models)
+    kw["size_factor"], kw["size_max"], kw["layers"] = a.size_factor, a.size_max, a.layers
+    if a.size is not None:
+        kw["size_fixed"] = a.size
+    if a.no_refine:
+        kw["refine"] = False
+    if a.no_critical:
+        kw["critical"] = False
+    kw["crit_size"], kw["crit_rtol"] = a.crit_size, a.crit_rtol
+    return StudyConfig(**kw)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``thickness`` on the ``nemablend study`` sub-parsers (called by solver/cli.py)."""
+    p = subparsers.add_parser("thickness", help="the h-study: 3D slab vs the 2D models (issue 6)",
+                              description=__doc__.split("\n")[0])
+    add_arguments(p)
+    return p
+
+
+def main(args: argparse.Namespace | Sequence[str] | None = None, rest: Sequence[str] | None = None) -> int:
+    """Run the study from parsed ``args`` (the CLI) or from an argv list (the demo)."""
+    if args is None or isinstance(args, (list, tuple)):
+        ap = argparse.ArgumentParser(prog="nemablend study thickness", description=__doc__.split("\n")[0])
+        add_arguments(ap)
+        args = ap.parse_args(list(args) if args is not None else None)
+    elif rest:
+        raise SystemExit(f"nemablend study thickness: unrecognised arguments {list(rest)}")
+    cfg = config_from_args(args)
+    comm = MPI.COMM_WORLD
+    t0 = time.perf_counter()
+    print0(f"[thickness] study in {args.out}: hs = {list(cfg.hs)}, L = {cfg.L:.4g}, models {list(cfg.models)}, "
+           f"{comm.size} rank(s)", comm=comm)
+    res = run_study(args.out, cfg, comm, analyse_only=args.analyse_only)
+    if args.segment_check:
+        segment_check(args.out, args.segment_check, cfg, comm)
+    if comm.rank == 0:
+        print(res["tables"], flush=True)
+    print0(f"[thickness] finished in {time.perf_counter() - t0:.0f} s; tables: {args.out}/tables.md", comm=comm)
+    return 0
