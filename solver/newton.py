@@ -218,9 +218,8 @@ class InertiaNewton:
                 raise NewtonError("negative-curvature search: no positive-definite shift found")
         d = self.dx.duplicate()
         w = self.dx.duplicate()
-        rng = np.random.default_rng(self.opts.escape_seed + self.comm.rank)
-        d.array[:] = rng.standard_normal(d.getLocalSize())
-        compat.set_bc(d, self.bcs, scale=0.0)
+        d0 = self._seed_vector()
+        d0.copy(d)
         for _ in range(iterations):
             self.M.mult(d, w)
             self.ksp.solve(w, d)
@@ -228,10 +227,44 @@ class InertiaNewton:
             d.scale(1.0 / d.norm())
         self.M.mult(d, w)
         dMd = d.dot(w)
+        if w.dot(d0) < 0:  # fix the sign by the (partition-independent) start: same branch on any ranks
+            d.scale(-1.0)
         self.A.mult(d, w)
         rayleigh = d.dot(w) / dMd - sigma
         w.destroy()
+        d0.destroy()
         return d, rayleigh
+
+    def _seed_vector(self) -> PETSc.Vec:
+        """Start of the inverse iteration: a smooth pseudo-random field of the *coordinates*.
+
+        A function of position (a few seeded Fourier modes per component) is the same on 1 or N
+        ranks, unlike random numbers per dof, so a saddle escape picks the same branch in serial
+        and parallel. Spaces that cannot interpolate it (mixed spaces) fall back to per-rank random
+        numbers (reproducible for a given number of ranks).
+        """
+        rng = np.random.default_rng(self.opts.escape_seed)
+        V = self.u.function_space
+        bs = int(np.prod(self.u.ufl_shape)) if self.u.ufl_shape else 1
+        k = rng.normal(size=(6, 3)) * 3.0
+        phase = rng.uniform(0, 2 * np.pi, size=(bs, 6))
+        amp = rng.normal(size=(bs, 6))
+
+        def field(x):
+            arg = (k @ x)  # (6, npts)
+            return np.stack([(amp[c][:, None] * np.cos(arg + phase[c][:, None])).sum(axis=0) for c in range(bs)]) \
+                if bs > 1 else (amp[0][:, None] * np.cos(arg + phase[0][:, None])).sum(axis=0)
+
+        d = self.dx.duplicate()
+        try:
+            w = dolfinx.fem.Function(V)
+            w.interpolate(field)
+            compat.petsc_vec(w).copy(d)
+        except Exception:  # noqa: BLE001 - e.g. mixed spaces without a single interpolation
+            rng_local = np.random.default_rng(self.opts.escape_seed + self.comm.rank)
+            d.array[:] = rng_local.standard_normal(d.getLocalSize())
+        compat.set_bc(d, self.bcs, scale=0.0)
+        return d
 
     def _escape(self, E: float, label: str) -> tuple[bool, float]:
         """Move off a converged saddle along ±d, the step found by growing trial sizes; (moved?, new E)."""

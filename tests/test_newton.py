@@ -20,8 +20,11 @@ from solver.newton import InertiaNewton, NewtonOptions
 LAM = 30.0
 
 
-def spectral_minimum(nmodes: int = 6, nq: int = 48) -> float:
-    """min E over u = Σ a_ij sin(iπx)sin(jπy), i, j odd ≤ 2·nmodes−1 (Gauss–Legendre quadrature)."""
+def spectral_minimum(nmodes: int = 6, nq: int = 48, coefficients: bool = False):
+    """min E over u = Σ a_ij sin(iπx)sin(jπy), i, j odd ≤ 2·nmodes−1 (Gauss–Legendre quadrature).
+
+    Returns the minimum energy, or (energy, a) with the coefficient matrix if ``coefficients``.
+    """
     k = np.arange(1, 2 * nmodes, 2)
     xq, wq = np.polynomial.legendre.leggauss(nq)
     xq, wq = 0.5 * (xq + 1), 0.5 * wq
@@ -40,7 +43,7 @@ def spectral_minimum(nmodes: int = 6, nq: int = 48) -> float:
     a0 = np.zeros((len(k), len(k)))
     a0[0, 0] = 1.0
     res = minimize(energy, a0.ravel(), jac=True, method="BFGS", options={"gtol": 1e-12, "maxiter": 2000})
-    return float(res.fun)
+    return (float(res.fun), res.x.reshape(len(k), len(k))) if coefficients else float(res.fun)
 
 
 def make_problem(n: int, perturb: float):
@@ -96,4 +99,27 @@ def test_escape_from_exact_saddle():
     res = newton.solve("escape")
     assert res.converged and res.stable and res.negative_eigenvalues == 0
     assert abs(res.energy - spectral_minimum()) < 3e-5 * 12.35  # the buckled minimum, as above
+    newton.destroy()
+
+
+@pytest.mark.mpi
+def test_escape_branch_is_partition_independent():
+    """The escape direction is seeded by a function of position and its sign fixed against it, so
+    serial and parallel runs leave the saddle towards the same one of the two mirror minima ±u*."""
+    import dolfinx.fem
+
+    from solver.mpiutils import assemble_scalar
+
+    u, E, bcs = make_problem(16, perturb=0.0)
+    newton = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix="test_branch_", verbose=False))
+    newton.solve("branch")
+    x = ufl.SpatialCoordinate(u.function_space.mesh)
+    mode = ufl.sin(np.pi * x[0]) * ufl.sin(np.pi * x[1])
+    proj = assemble_scalar(compat.form(u * mode * ufl.dx(metadata={"quadrature_degree": 6})))
+    # |proj| = a₁₁/4 of the spectral minimiser (orthogonality of the sine modes); P2 on 16×16 is
+    # within 1e-3 relative of it. The sign is the seed's choice (NewtonOptions.escape_seed):
+    # measured −1 on 1, 2 and 3 ranks; the test runs serially and under mpirun -n 2.
+    _, a = spectral_minimum(coefficients=True)
+    assert abs(abs(proj) - abs(a[0, 0]) / 4) < 1e-3 * abs(a[0, 0]) / 4, (proj, a[0, 0] / 4)
+    assert np.sign(proj) == -1.0, "the escape branch changed with the partition or the seed"
     newton.destroy()
