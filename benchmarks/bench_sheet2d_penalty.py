@@ -49,33 +49,24 @@ def main() -> None:
     if not a.skip_al:
         print(f"\n# AL table: kappa relative to 2h; 'penalty' = one loop with lambda = 0")
         print(f"{'method':>8} {'kappa':>8} {'outer':>5} {'Newton':>6} {'max|PQ g|':>10} {'|g|_L2':>10} {'energy err':>11}")
-        for kap in (10.0, 100.0, 1000.0, 1e4, 1e5):
-            try:
-                r = clamped_cylinder(a.n, a.degree, al_kappa=kap, prefix="bal_")
-            except Exception as err:
-                print(f"{'AL':>8} {kap:8.0e}  failed: {str(err)[:90]}", flush=True)
-                out["al"].append({"method": "AL", "kappa": kap, "failed": str(err)})
-                continue
-            c = r["constraint"]
-            print(f"{'AL':>8} {kap:8.0e} {r['outer_loops']:5d} {r['newton_iterations']:6d} {c['projected_max']:10.2e} "
-                  f"{c['l2']:10.2e} {r['energy_error_rel']:11.3e}", flush=True)
-            out["al"].append({"method": "AL", "kappa": kap, **{k: r[k] for k in ("outer_loops", "newton_iterations",
-                                                                                "energy_error_rel", "H2", "time_solve")},
-                              "constraint": c})
-        for kap in (10.0, 100.0, 1000.0, 1e4, 1e5):
-            # pure penalty: λ = 0 and no update (one outer loop, constraint not driven to zero);
-            # the lag tolerance is kept, so loops continue only for the lagged moment
-            try:
-                r = clamped_cylinder(a.n, a.degree, al_kappa=kap, prefix="bpen_only_", al_tol=float("inf"))
-            except Exception as err:
-                print(f"{'penalty':>8} {kap:8.0e}  failed: {str(err)[:90]}", flush=True)
-                continue
-            c = r["constraint"]
-            print(f"{'penalty':>8} {kap:8.0e} {r['outer_loops']:5d} {r['newton_iterations']:6d} {c['projected_max']:10.2e} "
-                  f"{c['l2']:10.2e} {r['energy_error_rel']:11.3e}", flush=True)
-            out["al"].append({"method": "penalty", "kappa": kap, **{k: r[k] for k in ("outer_loops", "newton_iterations",
-                                                                                     "energy_error_rel", "H2", "time_solve")},
-                              "constraint": c})
+        # "AL": multiplier updates until the constraint holds; "penalty": λ = 0 and no update (one
+        # outer loop, constraint not driven to zero); the lag tolerance is kept, so loops continue
+        # only for the lagged moment
+        runs = [("AL", {"prefix": "bal_"}), ("penalty", {"prefix": "bpen_only_", "al_tol": float("inf")})]
+        for method, kwargs in runs:
+            for kap in (10.0, 100.0, 1000.0, 1e4, 1e5):
+                try:
+                    r = clamped_cylinder(a.n, a.degree, al_kappa=kap, **kwargs)
+                except Exception as err:
+                    print(f"{method:>8} {kap:8.0e}  failed: {str(err)[:90]}", flush=True)
+                    out["al"].append({"method": method, "kappa": kap, "failed": str(err)})
+                    continue
+                c = r["constraint"]
+                print(f"{method:>8} {kap:8.0e} {r['outer_loops']:5d} {r['newton_iterations']:6d} "
+                      f"{c['projected_max']:10.2e} {c['l2']:10.2e} {r['energy_error_rel']:11.3e}", flush=True)
+                out["al"].append({"method": method, "kappa": kap, "constraint": c,
+                                  **{k: r[k] for k in ("outer_loops", "newton_iterations", "energy_error_rel",
+                                                       "H2", "time_solve")}})
     tag = ("" if not a.skip_penalty else "_al") + ("" if not a.skip_al else "_sigma")
     path = Path(__file__).resolve().parent / "results" / f"sheet2d_penalty_P{a.degree}_n{a.n}{tag}.json"
     path.parent.mkdir(parents=True, exist_ok=True)

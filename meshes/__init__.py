@@ -202,15 +202,7 @@ def rectangle_triangulation(length: float, width: float = 1.0, size: float = 0.1
         t2 = np.where(alt[:, None], np.column_stack([a, c, d]), np.column_stack([b, c, d]))
         t = np.concatenate([t1, t2])
     elif kind == "gmsh":
-        import gmsh
-
-        with _gmsh_session():
-            gmsh.model.add("rectangle")
-            gmsh.model.occ.addRectangle(0, 0, 0, length, width)
-            gmsh.model.occ.synchronize()
-            _gmsh_sizes(size, size_field)
-            gmsh.model.mesh.generate(2)
-            p, t = _gmsh_triangles()
+        p, t = _gmsh_surface("rectangle", lambda occ: occ.addRectangle(0, 0, 0, length, width), size, size_field)
     else:
         raise MeshError(f"rectangle: unknown kind {kind!r} (structured | gmsh)")
     tri = check_triangulation(Triangulation(p, t), "rectangle")
@@ -227,15 +219,7 @@ def disk_triangulation(radius: float = 1.0, size: float = 0.1,
         raise MeshError(f"disk: radius and size must be positive (got {radius}, {size})")
     if comm.rank != 0:
         return _empty()
-    import gmsh
-
-    with _gmsh_session():
-        gmsh.model.add("disk")
-        gmsh.model.occ.addDisk(0, 0, 0, radius, radius)
-        gmsh.model.occ.synchronize()
-        _gmsh_sizes(size, size_field)
-        gmsh.model.mesh.generate(2)
-        p, t = _gmsh_triangles()
+    p, t = _gmsh_surface("disk", lambda occ: occ.addDisk(0, 0, 0, radius, radius), size, size_field)
     tri = check_triangulation(Triangulation(p, t), "disk")
     tri.edge_tags = np.full(len(tri.edges), DISK_EDGES["rim"], dtype=np.int32)
     tri.edge_names = dict(DISK_EDGES)
@@ -306,6 +290,19 @@ class _gmsh_session:
         if self.owner:
             gmsh.finalize()
         return False
+
+
+def _gmsh_surface(name: str, add: Callable, size: float, size_field) -> tuple[np.ndarray, np.ndarray]:
+    """Mesh one planar OCC surface made by ``add(gmsh.model.occ)``: (points, triangles) on this rank."""
+    import gmsh
+
+    with _gmsh_session():
+        gmsh.model.add(name)
+        add(gmsh.model.occ)
+        gmsh.model.occ.synchronize()
+        _gmsh_sizes(size, size_field)
+        gmsh.model.mesh.generate(2)
+        return _gmsh_triangles()
 
 
 def _gmsh_sizes(size: float, size_field) -> None:
