@@ -91,7 +91,7 @@ class StudyConfig:
     s0: float = 0.5
     s: float = 1.0
     size_factor: float = 0.5
-    size_max: float = 0.1
+    size_max: float = 0.125
     size_min: float = 0.02
     size_fixed: float | None = None
     layers: int = 1
@@ -102,7 +102,7 @@ class StudyConfig:
     critical: bool = True
     crit_bracket: tuple = (0.003, 0.03)
     crit_rtol: float = 0.05
-    crit_size: float = 0.07
+    crit_size: float = 0.1
     crit_layers: int = 2
     samples_y: Sequence[float] = (0.25, 0.5, 0.75)
     kappa: float = 1000.0
@@ -407,6 +407,30 @@ def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
     return summary
 
 
+def flat_certificate_3d(h: float, sizes: Sequence[float], cfg: StudyConfig, comm=MPI.COMM_WORLD) -> list[dict]:
+    """The 3D flat-state certificate at one h on several in-plane sizes (mesh dependence of h_c).
+
+    The flat branch is followed as in :func:`critical_3d` (continuation in s at h = crit_bracket[1],
+    then h directly); returns the negative pivots at κ and 10κ per size."""
+    from solver.slab3d import SlabOptions, ribbon_problem
+
+    rows = []
+    for size in sizes:
+        t0 = time.perf_counter()
+        prob = ribbon_problem(cfg.L, size, cfg.crit_layers,
+                              SlabOptions(s0=cfg.s0, s=cfg.s, h=cfg.crit_bracket[1], kappa=cfg.kappa, perturbation=0.0,
+                                          verbose=False, prefix=_prefix("f")), comm=comm)
+        prob.start_flat()
+        prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
+        st = prob.flat_state(h)
+        st.update({"size": size, "layers": cfg.crit_layers, "dofs": prob.dofs(), "wall_time": time.perf_counter() - t0})
+        print0(f"[thickness] flat 3d h = {h:g}, size {size:g}: negative pivots {st['negative_eigenvalues']} "
+               f"(10κ: {st['negative_eigenvalues_10kappa']}), {st['dofs']}", comm=comm)
+        rows.append(st)
+        prob.destroy()
+    return rows
+
+
 def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
     """Critical thickness of the flat segment for a 2D model: flat start without perturbation,
     continuation in s to the target at the largest h (saddle escape off: the iterates stay planar
@@ -472,9 +496,11 @@ def plan(cfg: StudyConfig) -> list[tuple[str, dict]]:
         h = min(hs)
         size = cfg.size3d(h)
         nx, ny = cfg.cells2d(size)
-        for m in cfg.models:
+        # 2D: the free-thickness model only (the one 3D is compared with), 1.5× the cells per direction
+        # (2× took > 6 min per Newton pass at 61k dofs for the AL-constrained model on this machine)
+        for m in [m for m in cfg.models if m in ("3d", "2d-blended-free")]:
             spec = {"model": m, "h": h, "size": size * cfg.refine_factor if m == "3d" else size, "layers": cfg.layers,
-                    "nx": 2 * nx, "ny": 2 * ny}
+                    "nx": 2 * int(math.ceil(0.75 * nx)), "ny": int(math.ceil(1.5 * ny))}
             pts.append((point_key(m, h, "fine"), spec))
         if "3d" in cfg.models:
             pts.append((point_key("3d", h, "layers"), {"model": "3d", "h": h, "size": size, "layers": cfg.layers + 1}))
@@ -859,14 +885,14 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--hs", type=float, nargs="+", default=None, help="half-thicknesses (default 0.03 … 0.0025)")
     ap.add_argument("--length", default="1.0", help="segment length L, or 'full' for the ribbon's ℓ")
     ap.add_argument("--models", nargs="+", default=list(ALL_MODELS), choices=list(ALL_MODELS))
-    ap.add_argument("--size-factor", type=float, default=0.5, help="3D size = factor·√(hR)")
-    ap.add_argument("--size-max", type=float, default=0.125)
+    ap.add_argument("--size-factor", type=float, default=None, help="3D size = factor·√(hR) (default 0.5)")
+    ap.add_argument("--size-max", type=float, default=None, help="largest 3D size (default 0.125)")
     ap.add_argument("--size", type=float, default=None, help="one 3D size for all h (overrides the rule)")
-    ap.add_argument("--layers", type=int, default=1)
+    ap.add_argument("--layers", type=int, default=None, help="P2 layers through the thickness (default 1)")
     ap.add_argument("--no-refine", action="store_true", help="skip the refinement at the smallest h")
     ap.add_argument("--no-critical", action="store_true", help="skip the critical-thickness bisections")
-    ap.add_argument("--crit-size", type=float, default=0.1)
-    ap.add_argument("--crit-rtol", type=float, default=0.05)
+    ap.add_argument("--crit-size", type=float, default=None, help="3D size of the flat-state bisection (default 0.1)")
+    ap.add_argument("--crit-rtol", type=float, default=None, help="relative bracket width (default 0.05)")
     ap.add_argument("--segment-check", type=float, default=None, metavar="H",
                     help="also compare segment and full ribbon at this h (3D and 2D free-thickness)")
     ap.add_argument("--quick", action="store_true", help="the CI-sized study: h = 0.01, 0.007, 3D size 0.07, no stretch model, no bisection/refinement")
@@ -882,14 +908,15 @@ def config_from_args(a: argparse.Namespace) -> StudyConfig:
     kw["length"] = None if str(a.length) == "full" else float(a.length)
     if not a.quick or a.models != list(ALL_MODELS):
         kw["models"] = tuple(a.models)
-    kw["size_factor"], kw["size_max"], kw["layers"] = a.size_factor, a.size_max, a.layers
+    for name in ("size_factor", "size_max", "layers", "crit_size", "crit_rtol"):
+        if getattr(a, name) is not None:
+            kw[name] = getattr(a, name)
     if a.size is not None:
         kw["size_fixed"] = a.size
     if a.no_refine:
         kw["refine"] = False
     if a.no_critical:
         kw["critical"] = False
-    kw["crit_size"], kw["crit_rtol"] = a.crit_size, a.crit_rtol
     return StudyConfig(**kw)
 
 
