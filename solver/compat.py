@@ -59,8 +59,14 @@ def jit_cache_dir() -> Path:
 
 
 def jit_options(extra: dict | None = None) -> dict:
-    """JIT options with the project's cache directory and optimising C flags."""
-    opts: dict[str, Any] = {"cache_dir": str(jit_cache_dir()), "cffi_extra_compile_args": ["-O2"]}
+    """JIT options with the project's cache directory and optimising C flags.
+
+    ``timeout``: how long a process waits for *another process* compiling the same form (dolfinx'
+    default, 10 s, is far shorter than the 2D bending kernels take: two studies started together
+    failed with "JIT compilation timed out").
+    """
+    opts: dict[str, Any] = {"cache_dir": str(jit_cache_dir()), "cffi_extra_compile_args": ["-O2"],
+                            "timeout": 600}
     if extra:
         opts.update(extra)
     return opts
