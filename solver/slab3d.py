@@ -167,18 +167,35 @@ class SlabProblem:
         # separate kernels: FFCx miscompiles a cell integral mixing the 1-point rule with another
         self.energy_parts = [self.energy_form, cons]
         self.E = compat.form(self.energy_form)
-        self.vol = assemble_scalar(compat.form(self.h * dolfinx.fem.Constant(msh, np.float64(1.0)) * dx1), self.comm)
-        self.area = self.vol / (2 * o.h)
+        # |S| from the scaled mesh (ζ ∈ [−1, 1]: ∫ dx = 2|S|), independent of h; the volume 2h|S| and
+        # the Newton tolerance follow the *current* h (``vol``, ``_sync_h``): h changes in continuations
+        self.area = assemble_scalar(compat.form(dolfinx.fem.Constant(msh, np.float64(0.5)) * dx1), self.comm)
         self._J_expr = compat.expression(J, self.Q)
         self._Jsq = compat.form((J - 1) ** 2 * self.h * dxq)
         self.bcs, self.support_points = self._point_supports()
         opts = NewtonOptions(prefix=o.prefix, verbose=o.verbose, max_it=o.newton_max_it,
-                             atol=o.newton_atol * o.h * self.area,
+                             atol=o.newton_atol * float(self.h.value) * self.area,
                              escape_saddles=False)
         self.newton = InertiaNewton(self.energy_parts, self.u, self.bcs, options=opts)
         self.lam.x.array[:] = 2.0  # the pressure of the stress-free reference at s = s0 (∂W/∂F = 2I)
         self.history: list[dict] = []
         self.al_iterations = 0
+
+    @property
+    def vol(self) -> float:
+        """Volume 2h|S| of the slab at the *current* half-thickness h."""
+        return 2.0 * float(self.h.value) * self.area
+
+    def set_h(self, h: float) -> None:
+        """Set the half-thickness (a Constant: no recompilation) and the h-dependent tolerances."""
+        if not h > 0:
+            raise SlabError(f"the half-thickness h must be positive (got {h})")
+        self.h.value = h
+        self._sync_h()
+
+    def _sync_h(self) -> None:
+        """The Newton's absolute tolerance newton_atol·h·|S| (energy scale) at the current h."""
+        self.newton.opts.atol = self.opts.newton_atol * float(self.h.value) * self.area
 
     def _check_director(self) -> None:
         """|m| = 1 and m·e3 = 0 at the P1 nodes (clear error otherwise)."""
@@ -388,6 +405,7 @@ class SlabProblem:
         o = self.opts
         its, t0, last = 0, time.perf_counter(), None
         outer = 0
+        self._sync_h()  # h may have been changed directly (continuation_h sets self.h.value)
         for outer in range(1, o.al_max_outer + 1):
             with self.timer("solve"):
                 last = self.newton.solve(label=f"{label} AL{outer}" if label else f"AL{outer}")
@@ -474,7 +492,7 @@ class SlabProblem:
         local minimum. The inertia is computed at κ and at 10κ: equal counts show κ is large enough
         for the AL Hessian's inertia to be that of the Hessian on the constraint.
         """
-        self.h.value = h
+        self.set_h(h)
         res = self.solve_al(label or f"flat h={h:.4g}")
         neg10, null10 = self.inertia(10.0)
         d, _, deff = self.diagnostics()

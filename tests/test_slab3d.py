@@ -109,3 +109,26 @@ def test_bad_input_is_named():
     physical = meshes.slab_3d(meshes.rectangle_triangulation(1.0, 1.0, 1.0), layers=1, h=0.05)
     with pytest.raises(SlabError, match="scaled"):
         SlabProblem(physical, 0.0, SlabOptions(verbose=False, prefix="bad4_"))
+
+
+def test_volume_energy_scale_and_newton_tolerance_follow_the_current_h():
+    """After h changes (continuation in h, flat_state), vol = 2h|S|, E/(2h|S|) and the Newton atol
+    (newton_atol·h·|S|) are those of the current h. Independent references: |S| = 1 (the mesh), and the
+    stress-free reference u = 0 at s = s₀ has F = C = I, density tr I + (s₀ − s)/(s + 1) = 3 exactly."""
+    md = _slab(size=1.0, layers=1)
+    h0, h1 = 0.05, 0.02
+    prob = SlabProblem(md, "ribbon", SlabOptions(h=h0, s=0.5, verbose=False, perturbation=0.0, prefix="hsync_"))
+    prob.u.x.array[:] = 0.0
+    prob.set_h(h1)
+    fresh = SlabProblem(md, "ribbon", SlabOptions(h=h1, s=0.5, verbose=False, perturbation=0.0, prefix="hsync1_"))
+    assert abs(prob.vol - 2 * h1 * 1.0) < 1e-12 and abs(prob.vol - fresh.vol) < 1e-14
+    d, _, _ = prob.diagnostics()
+    assert abs(d["energy"]["per_2h_area"] - 3.0) < 1e-12, d["energy"]["per_2h_area"]
+    assert abs(prob.newton.opts.atol - fresh.newton.opts.atol) < 1e-12 * fresh.newton.opts.atol
+    # h set directly (as solver.continuation does with the Constant): the next solve re-syncs
+    prob.h.value = h0
+    prob.solve_al("h sync")  # u = 0 at s = s0 is the exact equilibrium: 0 Newton iterations
+    assert abs(prob.newton.opts.atol - 1e-10 * h0 * 1.0) < 1e-22
+    assert abs(prob.diagnostics()[0]["energy"]["per_2h_area"] - 3.0) < 1e-12
+    prob.destroy()
+    fresh.destroy()
