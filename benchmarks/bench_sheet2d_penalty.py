@@ -6,7 +6,8 @@ h = 0.05, exact solution y = cylinder of radius 1, exact energy 0.22525).
 Tables printed (and written to benchmarks/results/sheet2d_penalty.json):
 
 1. σ (interior-penalty parameter) → energy error, broken-H2 error, outer loops, for the
-   consistent C0-IP (default) and the penalty-only baseline (no consistency term).
+   lifted Hessian (default for P2), the lagged C0-IP and the penalty-only baseline (no
+   consistency term); ``--curvatures`` selects them.
 2. AL penalty κ̂ (relative to 2h) → outer loops, Newton iterations, max|P_Q(det C − 1)|,
    ||det C − 1||_L2, energy error; and the pure penalty (one outer loop, λ = 0) for comparison.
 
@@ -30,11 +31,12 @@ def main() -> None:
     p.add_argument("--degree", type=int, default=2)
     p.add_argument("--skip-al", action="store_true")
     p.add_argument("--skip-penalty", action="store_true")
+    p.add_argument("--curvatures", nargs="+", default=["lifted", "c0ip", "penalty"])
     a = p.parse_args()
     out: dict = {"n": a.n, "degree": a.degree, "penalty": [], "al": []}
     print(f"# penalty table: clamped cylinder, P{a.degree}, n = {a.n}")
     print(f"{'variant':>8} {'sigma':>7} {'energy err (rel)':>17} {'H2 err':>10} {'outer':>5} {'Newton':>6} {'stable':>6}")
-    for curv in (() if a.skip_penalty else ("c0ip", "penalty")):
+    for curv in (() if a.skip_penalty else a.curvatures):
         for sig in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 256.0, 1024.0):
             try:
                 r = clamped_cylinder(a.n, a.degree, penalty=sig, curvature=curv, prefix=f"bpen_{curv}_")
@@ -67,7 +69,8 @@ def main() -> None:
                 out["al"].append({"method": method, "kappa": kap, "constraint": c,
                                   **{k: r[k] for k in ("outer_loops", "newton_iterations", "energy_error_rel",
                                                        "H2", "time_solve")}})
-    tag = ("" if not a.skip_penalty else "_al") + ("" if not a.skip_al else "_sigma")
+    tag = ("" if not a.skip_penalty else "_al") + ("" if not a.skip_al else "_sigma") \
+        + ("" if a.curvatures == ["lifted", "c0ip", "penalty"] else "_" + "_".join(a.curvatures))
     path = Path(__file__).resolve().parent / "results" / f"sheet2d_penalty_P{a.degree}_n{a.n}{tag}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1, default=float))

@@ -66,10 +66,10 @@ def main(argv=None) -> int:
     # like 1/sqrt(h) — the resolution rule size <= sqrt(hR)/2 would need 160 x 15 at h = 0.01
     ny = a.ny or max(4, 2 * round(4 * math.sqrt(0.01 / a.h)))
     nx = a.nx or 10 * ny
-    # κ̂ = 100 and an inexact AL: on the ribbon a stiffer κ̂ = 1e3 makes the inner Newton creep
-    # (measured: > 350 damped iterations without convergence on 40 x 4), see docs/solver2d.md
-    opts = Sheet2DOptions(model=a.model, h=a.h, s0=a.s0, s=a.s, degree=a.degree, al_kappa=100.0,
-                          inexact_rtol=1e-2, newton=NewtonOptions(max_it=2000, verbose=True))
+    # defaults of Sheet2DOptions: P2 with the lifted Hessian, AL with the adaptive penalty from
+    # κ̂ = 10 (a stiff κ̂ = 1e3 from the start makes the Newton creep on the ribbon: docs/solver2d.md)
+    opts = Sheet2DOptions(model=a.model, h=a.h, s0=a.s0, s=a.s, degree=a.degree,
+                          newton=NewtonOptions(max_it=2000, verbose=True))
     s = run_ribbon(opts, nx, ny, outdir=a.out, start=a.start, color_by=a.color)
     ref = s["reference"]
     print0(f"\nsphere ribbon 2D ({a.model}, h = {a.h}): R = {s['midsurface']['sphere_radius']:.5f} "

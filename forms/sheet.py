@@ -32,7 +32,18 @@ from typing import Any
 import ufl
 
 __all__ = ["stretch_tensor", "area_stretch", "unit_normal", "second_fundamental_form",
-           "curvatures", "director_ufl", "theorema_egregium_K", "principal_curvatures"]
+           "curvatures", "director_ufl", "theorema_egregium_K", "principal_curvatures",
+           "lifted_hessian_forms", "hessian_from_components", "HESSIAN_COMPONENTS"]
+
+#: components of a symmetric second gradient 3x2x2 stored as a 9-vector (a, (00, 01, 11))
+HESSIAN_COMPONENTS = 9
+
+
+def hessian_from_components(z: Any) -> Any:
+    """The symmetric 3x2x2 tensor ``L[a, i, j]`` from a 9-vector ``z`` (``z[3a] = L_a00``,
+    ``z[3a+1] = L_a01 = L_a10``, ``z[3a+2] = L_a11``): the layout of the lifted Hessian field
+    (a rank-3 tensor element is not available in every dolfinx version)."""
+    return ufl.as_tensor([[[z[3 * a], z[3 * a + 1]], [z[3 * a + 1], z[3 * a + 2]]] for a in range(3)])
 
 
 def stretch_tensor(G: Any) -> Any:
@@ -118,3 +129,40 @@ def theorema_egregium_K(m: Any, lambda1: Any) -> Any:
     c2 = ufl.dot(c, mp)
     c12 = ufl.dot(m, ufl.dot(ufl.grad(c), mp))
     return (lambda1 ** 2 - lambda1 ** -2) * (c2 * c2 - c1 * c1 + c12)
+
+
+def lifted_hessian_forms(dy: Any, tau: Any, n: Any, dx: Any, dS: Any,
+                         ds_clamp: Any = None, g: Any = None) -> tuple[Any, Any]:
+    r"""The lifted (distributional) discrete Hessian of a C^0 field, as UFL forms.
+
+    For ``y`` in P_k (C^0) the distributional Hessian is the elementwise ``grad grad y`` minus
+    ``[[d_n y]] n n`` on every interior edge (``[[d_n y]] = grad y^+ n^+ + grad y^- n^-``,
+    the jump of the normal derivative; tangential derivatives are continuous). Its L2 projection
+    ``H_h`` onto a broken space Z (DG_{k-2} tensors, shape (3, 2, 2)) is defined by
+
+    .. math:: \int_S H_h : \tau = \sum_T \int_T \nabla^2 y : \tau
+              - \sum_e \int_e \{\tau\} : ([\![\partial_n y]\!] \otimes n \otimes n)
+              - \int_{\Gamma_c} \tau : ((\nabla y - \nabla g) n \otimes n \otimes n)
+              \quad \forall \tau \in Z,
+
+    the last term on a clamped boundary with prescribed slopes ``grad g`` (the jump to the
+    extension of y by g). Returns ``(a, r)``: the bilinear form ``a(dy, tau)`` (the y-dependent
+    part) and the linear form ``r(tau)`` of the data ``g`` (None without a clamp), so that
+    ``M H_h = A y + r`` with M the mass matrix of Z. Exactly integrated with degree ``2k - 2``.
+
+    For P2 and DG0 (M diagonal), ``∫ M(G, H_h) : δH_h`` reproduces the symmetric C0-IP
+    consistency term with the cell-mean moment: the lifted energy is a consistent discretisation
+    that stays a *minimisation* (``solver/sheet2d.py``, ``docs/solver2d.md``).
+    """
+    i, j, a = ufl.indices(3)
+    L = ufl.grad(ufl.grad(dy))
+    jn = ufl.dot(ufl.jump(ufl.grad(dy)), n("+"))
+    np_ = n("+")
+    form = L[a, i, j] * tau[a, i, j] * dx - ufl.avg(tau)[a, i, j] * jn[a] * np_[i] * np_[j] * dS
+    r = None
+    if ds_clamp is not None:
+        jb = ufl.dot(ufl.grad(dy), n)
+        form += -tau[a, i, j] * jb[a] * n[i] * n[j] * ds_clamp
+        gb = ufl.dot(ufl.grad(g), n)
+        r = tau[a, i, j] * gb[a] * n[i] * n[j] * ds_clamp
+    return form, r

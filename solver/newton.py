@@ -16,6 +16,18 @@ its boundary conditions) — the *stability certificate* reported in every summa
 
 One MUMPS matrix is reused for every shift (the shift is added in place), so the symbolic
 analysis is done once per solve and each re-shift costs one numeric factorisation.
+
+Eliminated linear fields (:class:`LinearAux`). Some discretisations write the energy as
+E(u, z) with an auxiliary field z = P u + z₀ that is a *fixed linear* function of u — the lifted
+discrete Hessian of the 2D sheet (``solver/sheet2d.py``), where P is the global lifting of the
+jumps of ∇u and is not expressible as a cell integral. The Newton then minimises the reduced
+energy e(u) = E(u, Pu + z₀) exactly, by the chain rule on assembled matrices:
+
+    ∇e = E_u + Pᵀ E_z,     ∇²e = E_uu + E_uz P + Pᵀ E_zu + Pᵀ E_zz P,
+
+all four blocks from ``ufl.derivative`` of the one energy form. Dirichlet rows and columns of u
+are removed from P (assembled with the bcs) and from E_uz, so ∇²e keeps dolfinx's bc structure.
+Inertia control, line search, certificate and saddle escape are unchanged: they act on e(u).
 """
 from __future__ import annotations
 
@@ -92,6 +104,24 @@ class NewtonResult:
     reason: str
 
 
+@dataclasses.dataclass
+class LinearAux:
+    """An auxiliary field ``z = P u + z0`` eliminated from the energy (see the module doc).
+
+    Attributes:
+        z: the dolfinx Function the energy form uses as a coefficient; the Newton overwrites it.
+        P: ``P`` (rows: z's dofs, columns: u's dofs), assembled *without* bcs (to evaluate z).
+        P_bc: the same operator with the columns of u's Dirichlet dofs zeroed (assemble it with
+            the bcs): the derivative of z with respect to the free dofs.
+        z0: the constant part (a PETSc Vec of z's space), or None.
+    """
+
+    z: dolfinx.fem.Function
+    P: PETSc.Mat
+    P_bc: PETSc.Mat
+    z0: PETSc.Vec | None = None
+
+
 class InertiaNewton:
     """Minimise E(u) over a dolfinx Function ``u`` with Dirichlet conditions ``bcs``.
 
@@ -109,11 +139,13 @@ class InertiaNewton:
             matrix of u's space, which makes α a physical, mesh-independent number).
         options: :class:`NewtonOptions`.
         form_compiler_options: passed to FFCx (set quadrature degrees in the measures instead).
+        aux: a :class:`LinearAux` field ``z = P u + z0`` on which ``energy`` also depends: the
+            Newton minimises ``E(u, P u + z0)`` (chain rule on assembled matrices).
     """
 
     def __init__(self, energy: ufl.Form | Sequence[ufl.Form], u: dolfinx.fem.Function, bcs: list | None = None,
                  shift_form: ufl.Form | None = None, options: NewtonOptions | None = None,
-                 form_compiler_options: dict | None = None) -> None:
+                 form_compiler_options: dict | None = None, aux: LinearAux | None = None) -> None:
         self.u = u
         self.bcs = bcs or []
         self.opts = options or NewtonOptions()
@@ -132,6 +164,15 @@ class InertiaNewton:
         self.J_parts = [compat.form(j, form_compiler_options) for j in jacobians]
         self.E, self.R, self.J = self.E_parts[0], self.R_parts[0], self.J_parts[0]
         self.Mform = compat.form(shift_form, form_compiler_options)
+        self.aux = aux
+        if aux is not None:
+            z = aux.z
+            Z = z.function_space
+            w, dz = ufl.TestFunction(Z), ufl.TrialFunction(Z)
+            rz = [ufl.derivative(e, z, w) for e in parts]
+            self.Rz_parts = [compat.form(r, form_compiler_options) for r in rz]
+            self.Juz_parts = [compat.form(ufl.derivative(r, z, dz), form_compiler_options) for r in residuals]
+            self.Jzz_parts = [compat.form(ufl.derivative(r, z, dz), form_compiler_options) for r in rz]
         self.compile_time = time.perf_counter() - t0
 
         self.A = dolfinx.fem.petsc.create_matrix(self.J)
@@ -148,25 +189,84 @@ class InertiaNewton:
         popts = PETSc.Options()
         for key, val in self.opts.petsc_options.items():
             popts[f"{self.opts.prefix}{key}"] = val
+        if aux is not None:
+            self._aux_setup()
         self.ksp.setOperators(self.A)
         self.ksp.setFromOptions()
         self.timings = {"assemble": 0.0, "factor_solve": 0.0, "line_search": 0.0}
 
+    # ------------------------------------------------------------------ eliminated auxiliary field
+    def _aux_setup(self) -> None:
+        """Matrices of the chain rule; the reduced Hessian's sparsity is fixed here, once."""
+        aux = self.aux
+        self.zvec = compat.petsc_vec(aux.z)
+        self.bz = dolfinx.fem.petsc.create_vector(self.Rz_parts[0])
+        self.Auu = self.A  # E_uu (the base Hessian, with dolfinx's bc rows/columns)
+        self.Auz = dolfinx.fem.petsc.create_matrix(self.Juz_parts[0])
+        self.Azz = dolfinx.fem.petsc.create_matrix(self.Jzz_parts[0])
+        self._update_aux()
+        self._assemble_blocks()
+        self.C = self.Auz.matMult(aux.P_bc)  # E_uz P
+        self.Ct = self.C.transpose(PETSc.Mat())  # P^T E_zu (a new Mat: out=None would be in place)
+        self.PtAP = self.Azz.PtAP(aux.P_bc)  # P^T E_zz P
+        K = self.Auu.duplicate(copy=True)
+        for X in (self.C, self.Ct, self.PtAP):
+            K.axpy(1.0, X, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+        K.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        self.A = K
+
+    def _update_aux(self) -> None:
+        """z ← P u + z0 at the current u."""
+        aux = self.aux
+        aux.P.mult(self.x, self.zvec)
+        if aux.z0 is not None:
+            self.zvec.axpy(1.0, aux.z0)
+        self.zvec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+
+    def _assemble_blocks(self) -> None:
+        """E_uu (into self.Auu, with bcs), E_uz (bc rows zeroed) and E_zz at the current (u, z)."""
+        for mat, parts, bcs in ((self.Auu, self.J_parts, self.bcs), (self.Auz, self.Juz_parts, self.bcs),
+                                (self.Azz, self.Jzz_parts, [])):
+            mat.zeroEntries()
+            last = len(parts) - 1
+            for k, j in enumerate(parts):
+                if mat is self.Auu:
+                    dolfinx.fem.petsc.assemble_matrix(mat, j, bcs=bcs, diagonal=1.0 if k == last else 0.0)
+                else:
+                    dolfinx.fem.petsc.assemble_matrix(mat, j, bcs=bcs)
+                if k < last:
+                    mat.assemble(PETSc.Mat.AssemblyType.FLUSH)
+            mat.assemble()
+
     # ------------------------------------------------------------------ assembly
     def energy(self) -> float:
-        """E(u) at the current u, summed over ranks."""
+        """E(u) at the current u (with z = P u + z0 if eliminated), summed over ranks."""
+        if self.aux is not None:
+            self._update_aux()
         return sum(assemble_scalar(e, self.comm) for e in self.E_parts)
 
     def _residual(self) -> float:
+        if self.aux is not None:
+            self._update_aux()
         with self.b.localForm() as loc:
             loc.set(0.0)
         for r in self.R_parts:  # assemble_vector adds into b
             dolfinx.fem.petsc.assemble_vector(self.b, r)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        if self.aux is not None:  # chain rule: + P^T E_z (P_bc: nothing lands on bc rows)
+            with self.bz.localForm() as loc:
+                loc.set(0.0)
+            for r in self.Rz_parts:
+                dolfinx.fem.petsc.assemble_vector(self.bz, r)
+            self.bz.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            self.aux.P_bc.multTransposeAdd(self.bz, self.b, self.b)
         compat.set_bc(self.b, self.bcs, x0=self.x, scale=-1.0)  # zero on bc rows (u satisfies the bcs)
         return self.b.norm()
 
     def _hessian(self) -> None:
+        if self.aux is not None:
+            self._aux_hessian()
+            return
         self.A.zeroEntries()
         last = len(self.J_parts) - 1
         for k, j in enumerate(self.J_parts):  # same spaces: same sparsity
@@ -175,6 +275,19 @@ class InertiaNewton:
             if k < last:
                 self.A.assemble(PETSc.Mat.AssemblyType.FLUSH)
         self.A.assemble()
+
+    def _aux_hessian(self) -> None:
+        """∇²e = E_uu + E_uz P + (E_uz P)ᵀ + Pᵀ E_zz P (products reuse their sparsity)."""
+        self._update_aux()
+        self._assemble_blocks()
+        P = self.aux.P_bc
+        self.Auz.matMult(P, result=self.C)
+        self.C.transpose(self.Ct)  # into Ct (petsc4py: transpose() without out= is in place)
+        self.Azz.PtAP(P, result=self.PtAP)
+        K = self.A
+        K.zeroEntries()
+        for X in (self.Auu, self.C, self.Ct, self.PtAP):
+            K.axpy(1.0, X, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
 
     def _factor(self) -> tuple[bool, int, int]:
         """Factorise A (numeric only after the first time); return (ok, negative pivots, null pivots)."""
@@ -419,7 +532,8 @@ class InertiaNewton:
 
     def destroy(self) -> None:
         """Free the PETSc objects (collective)."""
-        for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old):
+        extra = (self.Auu, self.Auz, self.Azz, self.C, self.Ct, self.PtAP, self.bz) if self.aux is not None else ()
+        for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old) + extra:
             obj.destroy()
 
 

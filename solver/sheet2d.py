@@ -4,8 +4,29 @@ Unknown: the deformation ``y: S -> R^3`` in a vector Lagrange space P_k (k = 2, 
 Energy (spec scaling, ../shared/spec/run-outputs.md): ``E(y) = \int_S h f1(C) + h^3 f3(C, H, K, a1hat) dA``
 with the densities of :mod:`forms.energies` (written once) and the kinematics of :mod:`forms.sheet`.
 
-Curvature discretisation — C^0 interior penalty (C0-IP) with a consistency term
---------------------------------------------------------------------------------
+Curvature discretisation — lifted discrete Hessian (default, ``curvature="lifted"``)
+------------------------------------------------------------------------------------
+``y`` is only C^0, so the elementwise second gradient misses the jumps of ``grad y`` across
+edges. The *lifted* Hessian ``H_h(y) ∈ Z = DG0^{3x2x2}`` is the L2 projection of the
+distributional Hessian (:func:`forms.sheet.lifted_hessian_forms`):
+
+.. math:: \int_S H_h : \tau = \sum_T \int_T \nabla^2 y : \tau - \sum_e \int_e \{\tau\} : ([\![\partial_n y]\!] n n)
+
+and the discrete energy is simply
+
+.. math:: E_h(y) = \int_S W(\nabla y, H_h(y)) + \sum_e \int_e \frac{\sigma \bar D}{2 h_e} |[\![\partial_n y]\!]|^2 .
+
+H_h is a *fixed linear* map of y, ``H_h = P y`` (plus clamp data), with P = D^{-1} A and D the
+diagonal DG0 mass: the Newton eliminates it by the chain rule (:class:`solver.newton.LinearAux`),
+so E_h is minimised exactly — one energy, its gradient and Hessian, inertia control and the
+stability certificate all apply, and no outer loop is needed beyond the AL multiplier. For P2,
+``∫ M : δH_h`` (M = ∂W/∂L) reproduces the symmetric C0-IP consistency term with the cell-mean
+moment, so the method is consistent for every σ > 0, and the penalty only adds coercivity.
+Lifting into DG0 suits P2 (``grad grad y`` is P0 per cell); other degrees use the C0-IP below.
+Why not symmetric C0-IP: see below (its kernels do not compile in practice).
+
+Curvature discretisation — C^0 interior penalty (C0-IP) with a lagged consistency term
+---------------------------------------------------------------------------------------
 ``y`` is only C^0, so the elementwise second gradient ``L_h = grad grad y`` misses the jumps of
 ``grad y`` across edges. With ``W(G, L)`` the energy density, ``M = dW/dL`` (3x2x2) and
 ``[[d_n y]]`` the jump of the normal derivative (tangential derivatives are continuous):
@@ -85,6 +106,10 @@ MODELS = {
 }
 
 
+#: curvature discretisations (see the module doc)
+CURVATURES = ("auto", "lifted", "c0ip", "penalty")
+
+
 class Sheet2DError(ValueError):
     """Bad input to the 2D solver (the message names the problem)."""
 
@@ -98,12 +123,13 @@ class Sheet2DOptions:
     s0: float = 0.5
     s: float = 1.0
     degree: int = 2  #: Lagrange degree of y (2 or 3)
-    curvature: str = "c0ip"  #: "c0ip" (consistent, default) or "penalty" (baseline)
+    curvature: str = "auto"  #: "lifted" (lifted Hessian), "c0ip" (lagged moment), "penalty" (baseline); auto: lifted for P2, c0ip otherwise
     penalty: float | None = None  #: σ (dimensionless); None: 8 (P2), 8·(k/2)^2 (Pk) — see benchmark
     quadrature_degree: int | None = None  #: cells and facets; None: 2k (explicit, see benchmark)
     director: str = "ribbon"  #: "ribbon" or "uniform"
     director_angle: float = 0.0
-    al_kappa: float = 1000.0  #: AL penalty relative to the membrane stiffness 2h (benchmark: 1e3)
+    al_kappa: float = 10.0  #: first AL penalty, relative to the membrane stiffness 2h (docs/solver2d.md)
+    al_kappa_max: float = 1000.0  #: the penalty grows x10 (up to this) when a loop cuts the violation < 4x
     al_tol: float = 1e-9  #: on max_T |P_Q g| (the discrete constraint), absolute
     al_max: int = 40  #: outer loops (AL updates and moment lagging)
     lag_tol: float = 1e-9  #: outer-loop tolerance on the lagged state's change (relative)
@@ -124,12 +150,16 @@ class Sheet2DOptions:
             raise Sheet2DError(f"s must be > -1, got s = {self.s}")
         if self.degree not in (2, 3, 4):
             raise Sheet2DError(f"degree must be 2, 3 or 4 (C0-IP needs k >= 2), got {self.degree}")
-        if self.curvature not in ("c0ip", "penalty"):
-            raise Sheet2DError(f"curvature must be 'c0ip' or 'penalty', got {self.curvature!r}")
+        if self.curvature not in CURVATURES:
+            raise Sheet2DError(f"curvature must be one of {CURVATURES}, got {self.curvature!r}")
+        if self.curvature == "lifted" and self.degree != 2:
+            raise Sheet2DError(f"curvature 'lifted' is implemented for degree 2 (DG0 lifting), got degree {self.degree}")
         if self.director not in ("ribbon", "uniform"):
             raise Sheet2DError(f"director must be 'ribbon' or 'uniform', got {self.director!r}")
         if self.al_kappa <= 0:
             raise Sheet2DError(f"al_kappa must be positive, got {self.al_kappa}")
+        if self.al_kappa_max < self.al_kappa:
+            raise Sheet2DError(f"al_kappa_max ({self.al_kappa_max}) must be >= al_kappa ({self.al_kappa})")
 
 
 def check_mesh(msh) -> None:
@@ -221,7 +251,17 @@ class Sheet2D:
         self.dx = dx
 
         G = ufl.grad(self.y)
-        L = ufl.grad(G)
+        #: the curvature discretisation in use ("auto" resolved: lifted for P2, c0ip otherwise)
+        self.curvature = opts.curvature if opts.curvature != "auto" else ("lifted" if k == 2 else "c0ip")
+        self.lifted = self.bending and self.curvature == "lifted"
+        if self.lifted:  # the lifted discrete Hessian z = P y + z0, eliminated in the Newton
+            self.Z = compat.function_space(msh, "DG", k - 2, (kin.HESSIAN_COMPONENTS,))
+            self.z = dolfinx.fem.Function(self.Z, name="lifted_hessian")
+            L = kin.hessian_from_components(self.z)
+        else:
+            L = ufl.grad(G)
+        self.L = L  #: the discrete second gradient used by the energy (and the diagnostics)
+        self._clamp = clamp
         W = self.density(G, L)
         E = W["total"] * dx
         self.y_lag = dolfinx.fem.Function(self.V, name="y_lagged")
@@ -230,7 +270,7 @@ class Sheet2D:
             he = ufl.avg(ufl.CellDiameter(msh))
             Dbar = (16.0 / 3.0) * self.h ** 3
             jn = ufl.dot(ufl.jump(G), n("+"))  # [[d_n y]] (3-vector); tangential parts are continuous
-            if opts.curvature == "c0ip":
+            if self.curvature == "c0ip":
                 # consistency term -{M(y_lag)}:([[d_n y]] n n): moment lagged (see the module doc)
                 tp = self.moment_nn(ufl.grad(self.y_lag)("+"), ufl.grad(ufl.grad(self.y_lag))("+"), n("+"))
                 tm = self.moment_nn(ufl.grad(self.y_lag)("-"), ufl.grad(ufl.grad(self.y_lag))("-"), n("+"))
@@ -242,7 +282,7 @@ class Sheet2D:
                             metadata={"quadrature_degree": self.qdeg})
                 hb = ufl.CellDiameter(msh)
                 jb = ufl.dot(G - ufl.grad(g), n)
-                if opts.curvature == "c0ip":
+                if self.curvature == "c0ip":
                     tb = self.moment_nn(ufl.grad(self.y_lag), ufl.grad(ufl.grad(self.y_lag)), n)
                     E += -ufl.dot(tb, jb) * ds
                 E += 0.5 * self.sigma * Dbar / hb * ufl.dot(jb, jb) * ds
@@ -337,7 +377,7 @@ class Sheet2D:
         t0 = time.perf_counter()
         o = self.newton_options()
         G = ufl.grad(self.y)
-        W = self.density(G, ufl.grad(G))
+        W = self.density(G, self.L)
         self._E_parts = {name: compat.form(W[name] * self.dx) for name in ("stretching", "bending")}
         self._E_phys = compat.form(self.E_physical)
         self._g_l2 = compat.form(self.g ** 2 * self.dx)
@@ -355,9 +395,53 @@ class Sheet2D:
         """The shared Newton on the (augmented) energy, compiled on first use."""
         if self._newton is None:
             t0 = time.perf_counter()
-            self._newton = InertiaNewton(self.E_total, self.y, self.bcs, options=self._newton_opts)
+            aux = self._lifting() if self.lifted else None
+            self._newton = InertiaNewton(self.E_total, self.y, self.bcs, options=self._newton_opts, aux=aux)
             self.timings["compile"] = time.perf_counter() - t0
         return self._newton
+
+    def _lifting(self):
+        """The lifting ``z = D^{-1}(A y + r)`` (:func:`forms.sheet.lifted_hessian_forms`) as PETSc
+        matrices; D (the DG0 mass) is diagonal, so P = D^{-1} A is as sparse as A."""
+        from solver.newton import LinearAux
+
+        msh, q = self.msh, 2 * self.opts.degree - 2
+        tau, dy = kin.hessian_from_components(ufl.TestFunction(self.Z)), ufl.TrialFunction(self.V)
+        n = ufl.FacetNormal(msh)
+        dxq = ufl.dx(domain=msh, metadata={"quadrature_degree": q})
+        dSq = ufl.dS(domain=msh, metadata={"quadrature_degree": q})
+        dsc, g = None, None
+        if self._clamp is not None:
+            ftags, tag, g = self._clamp
+            dsc = ufl.ds(domain=msh, subdomain_data=ftags, subdomain_id=tag, metadata={"quadrature_degree": q})
+        a, r = kin.lifted_hessian_forms(dy, tau, n, dxq, dSq, dsc, g)
+        af = compat.form(a)
+        mats = []
+        for bcs in ([], self.bcs):  # P (to evaluate z) and P_bc (columns of bc dofs removed)
+            A = dolfinx.fem.petsc.assemble_matrix(af, bcs=bcs)
+            A.assemble()
+            mats.append(A)
+        ones = ufl.as_tensor([[[1.0, 1.0], [1.0, 1.0]]] * 3)  # same pairing as a: D is the mass of Z
+        d = dolfinx.fem.petsc.assemble_vector(compat.form(ufl.inner(ones, tau) * ufl.dx(domain=msh)))
+        d.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        d.reciprocal()
+        for A in mats:
+            A.diagonalScale(L=d)
+        z0 = None
+        if r is not None:
+            z0 = dolfinx.fem.petsc.assemble_vector(compat.form(r))
+            z0.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            z0.pointwiseMult(z0, d)
+        d.destroy()
+        self._lift_objs = mats + ([z0] if z0 is not None else [])
+        return LinearAux(self.z, mats[0], mats[1], z0)
+
+    def update_lifting(self) -> None:
+        """Bring the lifted Hessian z up to date with y (after changing y by hand)."""
+        if self.lifted:
+            self.y.x.scatter_forward()
+            self.newton._update_aux()
+
 
     # ------------------------------------------------------------------ start and support
     def set_start(self, f: Callable[[np.ndarray], np.ndarray], perturb: float = 0.0, seed: int = 2026) -> None:
@@ -449,14 +533,16 @@ class Sheet2D:
             NewtonError: the Newton failed, or the outer loop did not converge in ``al_max`` loops.
         """
         newton = self.newton
-        lagged = self.bending and self.opts.curvature == "c0ip"
+        lagged = self.bending and self.curvature == "c0ip"
         total_its, hist = 0, []
+        self.kappa.value = self.opts.al_kappa  # every solve starts from the smallest penalty
         kap = float(self.kappa.value) * 2 * float(self.h.value)
         viol = change = 0.0
         rtol0 = newton.opts.rtol
         if self.constrained:
             self._project_g()
             viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
+        viol_prev = np.inf
         for k in range(self.opts.al_max):
             if lagged:
                 self.y_lag.x.array[:] = self.y.x.array
@@ -477,6 +563,7 @@ class Sheet2D:
                 self._project_g()
                 viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
             hist.append({"outer": k, "newton_iterations": res.iterations, "projected_max": viol,
+                         "kappa": float(self.kappa.value),
                          "lag_change": change, "energy": res.energy, "stable": res.stable})
             print0(f"[{label}] outer {k}: {res.iterations} Newton its, max|P_Q(det C - 1)| = {viol:.3e}, "
                    f"lag change {change:.3e}", comm=self.comm)
@@ -487,6 +574,13 @@ class Sheet2D:
             if self.constrained and viol > self.opts.al_tol:  # al_tol = inf: a pure penalty
                 self.lam.x.array[:] += kap * self._gproj.x.array
                 self.lam.x.scatter_forward()
+                # adaptive penalty (the classical AL rule): a small κ keeps the inner problems'
+                # valley of near-isometries wide (Newton steps ~ h, not ~ h/√κ); grow it only when
+                # the multiplier update alone no longer reduces the violation fast enough
+                if viol > 0.25 * viol_prev and float(self.kappa.value) < self.opts.al_kappa_max:
+                    self.kappa.value = min(10.0 * float(self.kappa.value), self.opts.al_kappa_max)
+                    kap = float(self.kappa.value) * 2 * float(self.h.value)
+                viol_prev = viol
         else:
             raise NewtonError(f"{label}: outer loop did not converge in {self.opts.al_max} loops "
                               f"(max|P_Q(det C - 1)| = {viol:.3e}, lag change {change:.3e})")
@@ -500,6 +594,7 @@ class Sheet2D:
     # ------------------------------------------------------------------ results
     def energies(self) -> dict:
         """Physical energy (AL terms excluded) and its stretching/bending parts (cells only)."""
+        self.update_lifting()
         st = assemble_scalar(self._E_parts["stretching"], self.comm)
         be = assemble_scalar(self._E_parts["bending"], self.comm)
         tot = assemble_scalar(self._E_phys, self.comm)
@@ -511,6 +606,8 @@ class Sheet2D:
     def destroy(self) -> None:
         if self._newton is not None:
             self._newton.destroy()
+        for obj in getattr(self, "_lift_objs", []):
+            obj.destroy()
         if self.constrained:
             self._ksp_Q.destroy()
             self._Mq.destroy()
@@ -522,7 +619,8 @@ def field_expressions(P: Sheet2D, lambda1: float | None = None, metric_scale: fl
     angle φ to the first principal direction (eq. n_representation, |φ| ∈ [0, π/2]), the
     densities, det C − 1 and (if ``lambda1`` is given) the theorema-egregium K of the director."""
     G = ufl.grad(P.y)
-    L = ufl.grad(G)
+    L = P.L
+    P.update_lifting()
     W = P.density(G, L)
     C, H, K, a1hat = W["C"], W["H"], W["K"], W["a1hat"]
     k1, k2 = kin.principal_curvatures(H, K)
@@ -737,9 +835,9 @@ def run_ribbon(opts: Sheet2DOptions, nx: int, ny: int, outdir=None, start: str =
 
 
 # ====================================================================== verification: clamped cylinder
-def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curvature: str = "c0ip",
+def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curvature: str = "auto",
                      h: float = 0.05, radius: float = 1.0, length: float = 1.5, width: float = 0.5,
-                     al_kappa: float = 1000.0, quadrature_degree: int | None = None,
+                     al_kappa: float = 10.0, quadrature_degree: int | None = None,
                      prefix: str = "cyl2d_", comm=MPI.COMM_WORLD, **extra) -> dict:
     """An isotropic strip (s = s0 = 0, uniform m = e_x) clamped on its whole boundary to the
     cylinder ``g(x, y) = (ρ sin(x/ρ), y, ρ(1 - cos(x/ρ)))`` (positions and slopes).
@@ -767,7 +865,7 @@ def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curv
     g = ufl.as_vector([radius * ufl.sin(x[0] / radius), x[1], radius * (1 - ufl.cos(x[0] / radius))])
     opts = Sheet2DOptions(model="blended", h=h, s0=0.0, s=0.0, degree=degree, director="uniform",
                           penalty=penalty, curvature=curvature, al_kappa=al_kappa, prefix=prefix,
-                          quadrature_degree=quadrature_degree, newton=NewtonOptions(verbose=False), **extra)
+                          quadrature_degree=quadrature_degree, newton=extra.pop("newton", NewtonOptions(verbose=False)), **extra)
     P = Sheet2D(msh, opts, clamp=(ft, 1, g))
     compat.interpolate(P.y, g)  # start: the interpolant of the exact map
     t1 = time.perf_counter()

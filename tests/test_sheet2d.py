@@ -86,7 +86,39 @@ def test_director_ufl_matches_numpy_reference():
 def cylinder_runs():
     from solver.sheet2d import clamped_cylinder
 
-    return {n: clamped_cylinder(n, degree=2) for n in (4, 8, 16)}
+    return {n: clamped_cylinder(n, degree=2, curvature="c0ip") for n in (4, 8, 16)}
+
+
+@pytest.fixture(scope="module")
+def cylinder_runs_lifted():
+    from solver.sheet2d import clamped_cylinder
+
+    return {n: clamped_cylinder(n, degree=2, curvature="lifted", prefix="cyl2d_lift_") for n in (4, 8, 16)}
+
+
+@pytest.mark.convergence
+def test_lifted_hessian_converges_at_theoretical_rate(cylinder_runs_lifted, cylinder_runs):
+    """P2 with the lifted (DG0) Hessian, the default: a true minimisation, so one Newton solve per
+    AL loop and no lag. Same theoretical rates as C0-IP (broken H2 O(mesh), H1 O(mesh^2)); the
+    fitted slopes over n = 8, 16 are asserted in [rate - 0.15, rate + 0.5] (measured: H2 6.505e-2,
+    1.618e-2, 7.818e-3 → 1.05; H1 1.983e-3, 1.448e-4, 3.167e-5 → 2.19). Independent cross-check:
+    the errors agree with the (differently discretised) lagged C0-IP to within 5 %, because both
+    are consistent discretisations of the same exact solution."""
+    r = cylinder_runs_lifted
+    ns = np.array([8, 16])
+    for key, rate in (("H2", 1.0), ("H1", 2.0)):
+        errs = np.array([r[n][key] for n in ns])
+        slope = np.polyfit(np.log(1.0 / ns), np.log(errs), 1)[0]
+        assert rate - 0.15 < slope < rate + 0.5, (key, slope, errs)
+        for n in ns:
+            assert abs(r[n][key] / cylinder_runs[n][key] - 1) < 0.05, (key, n, r[n][key], cylinder_runs[n][key])
+    e = [abs(r[n]["energy_error_rel"]) for n in (4, 8, 16)]
+    assert e[2] < 1e-8 and e[1] / e[2] > 4 and e[0] / e[1] > 4, e
+    for n in (4, 8, 16):
+        assert r[n]["stable"] is True
+        assert r[n]["constraint"]["projected_max"] <= 1e-9
+        # no lagged outer loop: the Newton needs few iterations from the interpolant (measured 20-22)
+        assert r[n]["newton_iterations"] < 60, r[n]["newton_iterations"]
 
 
 @pytest.mark.convergence
@@ -122,7 +154,7 @@ def test_cylinder_same_on_two_ranks(comm):
     (2.2525002359986e-01 = the serial run's energy, reproduced to 1e-10 by any partition)."""
     from solver.sheet2d import clamped_cylinder
 
-    r = clamped_cylinder(8, degree=2, prefix="cyl2d_mpi_")
+    r = clamped_cylinder(8, degree=2, curvature="c0ip", prefix="cyl2d_mpi_")
     assert abs(r["energy"] - 2.2525002359986e-01) < 2e-10 * 2.25e-01, r["energy"]
     assert abs(r["H2"] - 1.622e-2) < 1e-5, r["H2"]
     assert r["stable"] is True
@@ -165,3 +197,55 @@ def test_free_thickness_reference_is_the_dilated_ribbon():
     x, y = np.meshgrid(np.linspace(0, ap.ell, 7), np.linspace(0, 0.95, 5))
     assert np.allclose(fr.shape(x, y) - fr.sphere_center, rho ** (1 / 12) * (ap.shape(x, y) - ap.sphere_center), atol=1e-12)
     assert abs(fr.K * fr.dilation ** 2 - (ap.lambda1 ** 2 - ap.lambda1 ** -2)) < 1e-12
+
+
+# ---------------------------------------------------------------------------------------- lifted Hessian
+def test_lifted_hessian_chain_rule_against_finite_differences():
+    """The lifted discretisation minimises e(y) = E(y, P y) through the chain rule on assembled
+    matrices (solver.newton.LinearAux). Independent reference: central differences of the
+    assembled energy e itself. Free-thickness model (its grad J term makes the density depend on
+    z and grad y jointly), a curved non-symmetric state, a direction zero on the 3-2-1 support.
+    Truncation error O(eps^2) ~ 1e-10 relative at eps = 1e-5; tolerance 1e-6."""
+    import dolfinx.fem
+    from petsc4py import PETSc
+
+    from solver.newton import NewtonOptions
+    from solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_support
+
+    ref, msh = _ribbon_mesh(8, 2)
+    opts = Sheet2DOptions(model="blended-free", h=0.05, curvature="lifted", prefix="lift_fd_",
+                          newton=NewtonOptions(verbose=False))
+    P = Sheet2D(msh, opts, support=ribbon_support(ref.ell))
+    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=2e-2, seed=3)
+    N = P.newton
+    x = N.x
+    x0 = x.copy()
+    d = N._seed_vector()
+    e0 = N.energy()
+    N._residual()
+    g0 = N.b.copy()
+    N._hessian()
+    Kd = d.duplicate()
+    N.A.mult(d, Kd)
+    eps = 1e-5
+    vals, grads = [], []
+    for sgn in (1.0, -1.0):
+        x.waxpy(sgn * eps, d, x0)
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        vals.append(N.energy())
+        N._residual()
+        grads.append(N.b.copy())
+    fd_slope = (vals[0] - vals[1]) / (2 * eps)
+    slope = g0.dot(d)
+    assert abs(fd_slope - slope) <= 1e-6 * abs(slope), (fd_slope, slope, e0)
+    fd_Kd = grads[0].copy()
+    fd_Kd.axpy(-1.0, grads[1])
+    fd_Kd.scale(1 / (2 * eps))
+    diff = fd_Kd.copy()
+    diff.axpy(-1.0, Kd)
+    assert diff.norm() <= 1e-6 * Kd.norm(), (diff.norm(), Kd.norm())
+    # the lifting is the distributional Hessian: on the P2 interpolant of a smooth map it is
+    # within O(mesh) of the exact one, and the jump part is what the broken Hessian misses
+    for v in (x0, d, g0, Kd, fd_Kd, diff, *grads):
+        v.destroy()
+    P.destroy()
