@@ -249,3 +249,25 @@ def test_lifted_hessian_chain_rule_against_finite_differences():
     for v in (x0, d, g0, Kd, fd_Kd, diff, *grads):
         v.destroy()
     P.destroy()
+
+
+@pytest.mark.mpi
+def test_ribbon_same_on_one_and_two_ranks(comm):
+    """The sphere ribbon (paper's model, lifted Hessian, AL) on 44 x 4 cells at h = 0.01, solved on
+    the 2-rank communicator and, independently, serially on every rank (COMM_SELF): the same
+    energy to 1e-8 relative (solver tolerances are 1e-9 on the residual) and the same fitted
+    radius and shape, both certified stable. Serially the test has nothing to compare: skipped."""
+    if comm.size == 1:
+        pytest.skip("needs mpirun -n 2")
+    from solver.newton import NewtonOptions
+    from solver.sheet2d import Sheet2DOptions, run_ribbon
+
+    out = {}
+    for name, c in (("parallel", comm), ("serial", MPI.COMM_SELF)):
+        opts = Sheet2DOptions(h=0.01, prefix=f"rib_np_{name}_", newton=NewtonOptions(verbose=False, max_it=600))
+        out[name] = run_ribbon(opts, 44, 4, outdir=None, write_fields=False, comm=c)
+    p, s = out["parallel"], out["serial"]
+    assert abs(p["energy"]["total"] / s["energy"]["total"] - 1) < 1e-8, (p["energy"], s["energy"])
+    assert abs(p["midsurface"]["sphere_radius"] / s["midsurface"]["sphere_radius"] - 1) < 1e-6
+    assert abs(p["reference"]["errors"]["shape_rms"] - s["reference"]["errors"]["shape_rms"]) < 1e-6
+    assert p["stable"] is True and s["stable"] is True
