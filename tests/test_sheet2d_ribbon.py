@@ -1,4 +1,5 @@
-"""The sphere-ribbon demo of the 2D solver under mpirun -n 2 (slow: hundreds of Newton iterations).
+"""The sphere-ribbon demo of the 2D solver under mpirun -n 2 (40 x 4 cells: about 1 min with the
+lifted Hessian and the adaptive AL; it took hundreds of Newton iterations with the lagged C0-IP).
 
 Reference: the analytic h → 0 zone (forms.ribbon.SphereRibbon, R = 1.8612). At h = 0.01 the
 blended minimiser is a larger, not closed zone (feasibility-facts.md: R ≈ +20 % on fine meshes;
@@ -13,7 +14,6 @@ import pytest
 from helpers import run_demo
 
 
-@pytest.mark.slow
 def test_ribbon_demo_two_ranks(shared_tmp_path):
     s = run_demo("demos/sphere_ribbon_2d.py", shared_tmp_path / "ribbon2d",
                  ["--h", "0.01", "--nx", "40", "--ny", "4"], nprocs=2, timeout=1800)
@@ -21,8 +21,8 @@ def test_ribbon_demo_two_ranks(shared_tmp_path):
     assert abs(R0 - 1.8612097182) < 1e-8
     assert s["stable"] is True and s["negative_eigenvalues"] == 0
     assert s["constraint_residual"]["projected_max"] <= 1e-9
-    # 40 x 4 is far coarser than the sqrt(hR)/2 rule: measured R/R0 = 1.51 (80 x 8: 1.28; fine
-    # meshes in the feasibility runs: 1.20); the window only says "a curved zone, flatter than R0"
+    # 40 x 4 is far coarser than the sqrt(hR)/2 rule: the window only says "a curved zone, flatter
+    # than R0" (lifted Hessian, measured R/R0: 44 x 4 1.31, 88 x 8 1.20; benchmarks/results/sheet2d_ribbon)
     assert 1.0 < s["midsurface"]["sphere_radius"] / R0 < 1.7
     # the energy is insensitive to the shape's drift: within 1e-4 of the analytic zone's
     # (measured: total +5.7e-6, stretching +2.2e-5; 80 x 8 serial: -1.0e-5, +6.6e-6)
