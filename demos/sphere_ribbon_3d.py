@@ -50,7 +50,9 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--length", default="3.0", help="ribbon length, or 'full' for the paper's ℓ")
     ap.add_argument("--size", type=float, default=0.07, help="in-plane element size")
     ap.add_argument("--layers", type=int, default=1, help="layers through the thickness")
-    ap.add_argument("--start", default="sphere", choices=["sphere", "flat"], help="start strategy")
+    ap.add_argument("--start", default="sphere", choices=["sphere", "flat", "lift2d"],
+                    help="start strategy: analytic sphere zone, flat + continuation in s, or the 2D free-thickness "
+                         "solution (same S and h) lifted into the slab")
     ap.add_argument("--s0", type=float, default=0.5)
     ap.add_argument("--s", type=float, default=1.0)
     ap.add_argument("--kappa", type=float, default=1000.0, help="augmented-Lagrangian penalty")
@@ -74,7 +76,7 @@ def main(argv=None) -> dict:
     print0(f"sphere ribbon 3D: {length:.4g} x 1 x 2h, h = {a.h}, size {a.size}, {a.layers} layer(s), "
            f"dofs {prob.dofs()}, {comm.size} rank(s)")
 
-    # --- solve: sphere start (or flat + continuation in s), AL outer loop, certificate
+    # --- solve: sphere start (or flat + continuation in s, or a lifted 2D solution), AL outer loop, certificate
     run = solve_ribbon(prob, a.start)
     print0(f"solved from the {a.start} start: {run['newton_iterations']} Newton iterations, "
            f"{run['al_outer_iterations']} AL updates, stable = {run['stable']}")
@@ -108,6 +110,7 @@ def main(argv=None) -> dict:
         "continuation_steps": run["continuation_steps"], "newton_iterations": run["newton_iterations"],
         "newton_iterations_per_step": run["newton_iterations_per_step"],
         "al_outer_iterations": run["al_outer_iterations"],
+        **({"start_sheet2d": run["sheet2d"]} if "sheet2d" in run else {}),
         "converged": True, "stable": run["stable"], "negative_eigenvalues": run["negative_eigenvalues"],
         "energy": {"total": diag["energy"]["total"], "per_2h_area": diag["energy"]["per_2h_area"],
                    "free_body_minimum": ref_energy},

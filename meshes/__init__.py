@@ -211,6 +211,34 @@ def rectangle_triangulation(length: float, width: float = 1.0, size: float = 0.1
     return tri
 
 
+def graded_levels(length: float, size: float, edge_size: float, grading_length: float) -> np.ndarray:
+    """Grid lines on [0, length] refined toward both ends (for the free-edge layers of thin sheets).
+
+    The local spacing grows linearly with the distance d to the nearer end, from ``edge_size`` at
+    d = 0 to ``size`` at d ≥ ``grading_length``; the lines are symmetric about length/2, which is
+    always a line (an even number of intervals). ``edge_size >= size`` gives the uniform levels
+    with ⌈length/size⌉ (rounded up to even) intervals.
+    """
+    if not (length > 0 and size > 0 and edge_size > 0 and grading_length >= 0):
+        raise MeshError(f"graded_levels: positive length/sizes and grading_length >= 0 needed "
+                        f"(got {length}, {size}, {edge_size}, {grading_length})")
+    half = 0.5 * length
+    if edge_size >= size:
+        n = max(1, int(np.ceil(half / size - 1e-9)))
+        lv = np.linspace(0.0, half, n + 1)
+    else:
+        lv = [0.0]
+        while lv[-1] < half - 1e-12:
+            d = lv[-1]
+            lv.append(d + min(size, edge_size + (size - edge_size) * min(d / grading_length, 1.0) if grading_length > 0 else size))
+        lv = np.asarray(lv)
+        # scale to end exactly at half (drop a last sliver shorter than half a spacing first)
+        if len(lv) > 2 and (lv[-1] - half) > 0.5 * (lv[-1] - lv[-2]):
+            lv = lv[:-1]
+        lv = lv * (half / lv[-1])
+    return np.concatenate([lv, length - lv[-2::-1]])
+
+
 def disk_triangulation(radius: float = 1.0, size: float = 0.1,
                        size_field: Callable[[float, float], float] | None = None, comm=None) -> Triangulation:
     """Unstructured gmsh triangulation of the disk of the given radius centred at the origin (rank 0)."""

@@ -111,6 +111,34 @@ def director_expression(director: Any, x: Any) -> Any:
     return slabforms.pad_director(director)
 
 
+def eval_on_other_mesh(f: dolfinx.fem.Function, points: np.ndarray, comm) -> np.ndarray:
+    """Values of ``f`` at ``points`` (this rank's own M×3 list; each rank may ask different points).
+
+    ``f`` may live on another mesh with another partition (e.g. a 2D sheet solution queried at the
+    nodes of a slab): the points of all ranks are gathered, every rank evaluates those in its owned
+    cells (``compat.eval_points``), and a sum-reduction over ranks (averaging points found by
+    several ranks, on partition boundaries) returns each rank its own rows. Collective; the same
+    on dolfinx 0.5 and 0.9 (dolfinx ≥ 0.8's ``interpolate_nonmatching`` needs meshes of the same
+    dimension, which a 2D sheet and its 3D slab are not). Raises if a point lies outside f's mesh.
+    """
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    counts = comm.allgather(len(pts))
+    allpts = np.concatenate(comm.allgather(pts)) if sum(counts) else np.zeros((0, 3))
+    loc = compat.eval_points(f, allpts)
+    found = ~np.isnan(loc[:, 0])
+    val = np.where(found[:, None], loc, 0.0)
+    tot = np.zeros_like(val)
+    cnt = np.zeros(len(found))
+    comm.Allreduce(val, tot)
+    comm.Allreduce(found.astype(np.float64), cnt)
+    if np.any(cnt == 0):
+        bad = allpts[np.argmax(cnt == 0)]
+        raise SlabError(f"{int((cnt == 0).sum())} points lie outside the mesh of {f.name!r} (first: {bad.tolist()})")
+    out = tot / cnt[:, None]
+    off = int(sum(counts[:comm.rank]))
+    return out[off:off + len(pts)]
+
+
 class SlabProblem:
     """The slab over a mesh from ``meshes.slab_3d`` (scaled thickness coordinate, h = 1).
 
@@ -333,6 +361,47 @@ class SlabProblem:
         s = self.opts.s if s is None else s
         rib = SphereRibbon(self.opts.s0, s, model="free-thickness")
         self.start_lift(rib.shape, rib.normal, s=s)
+
+    def start_from_sheet(self, y2d: dolfinx.fem.Function, s: float | None = None) -> dict:
+        """Lift a 2D free-thickness solution y(x₁, x₂) (a P_k 3-vector on a 2D mesh of the same S).
+
+        f(x, x₃) = y + x₃·t·ν with ν = a/|a|, a = ∂₁y × ∂₂y, and t = 1/|a| the free-thickness
+        thickness stretch (the sheet keeps its volume: thickness 2h/J, J = |a| the area stretch;
+        ≈ ρ^(−1/6), the constant of :meth:`start_lift`, but local). The 2D mesh and its partition
+        need not match the slab's: the 2D fields are evaluated at the slab's P2 nodes by
+        :func:`eval_on_other_mesh` (point evaluation; works on 0.5 and 0.9). Sets s and λ = 2ρ^(−1/3)
+        and moves the result rigidly onto the 3-2-1 support.
+
+        Returns: {"J_min", "J_max"} of the 2D area stretch at the nodes (diagnostics).
+        """
+        s = self.opts.s if s is None else s
+        self.s.value = s
+        msh2 = y2d.function_space.mesh
+        G = ufl.grad(y2d)
+        a_expr = ufl.cross(ufl.as_vector([G[i, 0] for i in range(3)]), ufl.as_vector([G[i, 1] for i in range(3)]))
+        el = y2d.function_space.ufl_element()
+        deg = max(int(el.degree() if callable(el.degree) else el.degree) - 1, 0)  # a method in 0.5, a property in 0.9
+        A = dolfinx.fem.Function(compat.function_space(msh2, "DG", 2 * deg, (3,)))  # a is exact in DG(2k−2)
+        compat.interpolate(A, a_expr)
+        h = float(self.h.value)
+        Xd = self.V.tabulate_dof_coordinates()
+        n = len(self.u.x.array) // 3
+        Xd = Xd[:n]
+        xy, inv = np.unique(np.round(Xd[:, :2], 12), axis=0, return_inverse=True)
+        inv = np.asarray(inv).ravel()
+        Q = np.column_stack([xy, np.zeros(len(xy))])
+        Y = eval_on_other_mesh(y2d, Q, self.comm)
+        a = eval_on_other_mesh(A, Q, self.comm)
+        J = np.linalg.norm(a, axis=1)
+        nu, t = a / J[:, None], 1.0 / J
+        x3 = h * Xd[:, 2]
+        pos = Y[inv] + (x3 * t[inv])[:, None] * nu[inv]
+        self.u.x.array[:] = (pos - np.column_stack([Xd[:, 0], Xd[:, 1], x3])).ravel()
+        self.u.x.scatter_forward()
+        self.lam.x.array[:] = 2.0 * float(rho(self.opts.s0, s)) ** (-1.0 / 3.0)  # free-body pressure
+        self._rigid_normalise()
+        return {"J_min": allmin(float(J.min()) if len(J) else np.inf, self.comm),
+                "J_max": allmax(float(J.max()) if len(J) else -np.inf, self.comm)}
 
     def _rigid_normalise(self) -> None:
         """Move the current deformation rigidly so that it satisfies the 3-2-1 support exactly."""
@@ -630,25 +699,96 @@ class SlabProblem:
 
 # ====================================================================== driver
 def ribbon_problem(length: float, size: float, layers: int, opts: SlabOptions, width: float = 1.0,
-                   kind: str = "structured", comm=MPI.COMM_WORLD, y_levels=None, mirror: bool = True) -> SlabProblem:
-    """The sphere-ribbon slab (or a segment of length ``length`` < ℓ) on a structured mesh."""
+                   kind: str = "structured", comm=MPI.COMM_WORLD, y_levels=None, mirror: bool = True,
+                   x_levels=None, size_field=None) -> SlabProblem:
+    """The sphere-ribbon slab (or a segment of length ``length`` < ℓ) on a structured mesh.
+
+    ``x_levels``/``y_levels``: explicit grid lines (grading, e.g. ``meshes.graded_levels``), overriding ``size``;
+    ``size_field``: with ``kind="gmsh"``, the local target size as a function of (x, y) (isotropic grading).
+    """
     import meshes
 
     t0 = time.perf_counter()
-    md = meshes.ribbon_slab(length, width, size=size, layers=layers, h=1.0, kind=kind, comm=comm, mirror=mirror,
-                            **({"y_levels": y_levels} if y_levels is not None else {}))
+    lv = {k: v for k, v in (("x_levels", x_levels), ("y_levels", y_levels), ("size_field", size_field)) if v is not None}
+    md = meshes.ribbon_slab(length, width, size=size, layers=layers, h=1.0, kind=kind, comm=comm, mirror=mirror, **lv)
     tm = time.perf_counter() - t0
     prob = SlabProblem(md, "ribbon", opts)
     prob.timer.phases["mesh"] = tm
-    prob.length, prob.width = length, width
+    prob.length, prob.width, prob.size = length, width, size
     return prob
 
 
-def solve_ribbon(prob: SlabProblem, start: str = "flat", step: float = 0.125) -> dict:
-    """Solve the ribbon at opts.s from the given start; return the run record (iterations, timings)."""
+def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, comm=MPI.COMM_WORLD,
+                   prefix: str = "lift2d_", x_levels=None, y_levels=None, max_it: int = 400,
+                   curvature: str | None = None):
+    """Solve the 2D free-thickness model (``Sheet2D``, model "blended-free", P2; ``curvature``: Sheet2D's
+    default unless given) on [0, L]×[0, 1].
+
+    Uniform ``ribbon_mesh`` with ⌈L/size⌉ (even) × ⌈1/size⌉ cells, or the structured mesh of the
+    given grid lines (``meshes.rectangle_2d``; x = L/2 must be a grid line for the 3-2-1 support).
+    Start: the model's analytic sphere zone plus the seeded perturbation 1e-3 (as the h-study).
+    Returns (the solved Sheet2D — destroy it —, record with Newton iterations, wall times, dofs).
+    """
+    import meshes
+    from forms import SphereRibbon
+    from solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+
+    t0 = time.perf_counter()
+    if x_levels is None and y_levels is None:
+        nx = max(2, int(np.ceil(length / size - 1e-9)))
+        nx += nx % 2
+        ny = max(2, int(np.ceil(1.0 / size - 1e-9)))
+        msh = ribbon_mesh(comm, length, nx, ny)
+        cells = (nx, ny)
+    else:
+        md = meshes.rectangle_2d(length, 1.0, size=size, comm=comm, x_levels=x_levels, y_levels=y_levels)
+        msh = md.mesh
+        cells = (len(x_levels) - 1 if x_levels is not None else None, len(y_levels) - 1 if y_levels is not None else None)
+    opts = Sheet2DOptions(model="blended-free", h=h, s0=s0, s=s, degree=2, prefix=prefix,
+                          newton=NewtonOptions(verbose=False, max_it=max_it),
+                          **({"curvature": curvature} if curvature else {}))
+    P = Sheet2D(msh, opts, support=ribbon_support(length))
+    ref = SphereRibbon(s0, s, model="free-thickness")
+    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
+    t_setup = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    res = P.solve("lift2d sheet")
+    wall = time.perf_counter() - t1
+    rec = {"model": "2d-blended-free", "curvature": getattr(P, "curvature", opts.curvature), "cells": cells,
+           "dofs": P.num_dofs(), "newton_iterations": res.iterations,
+           "outer_loops": len(getattr(P, "outer_history", [])), "stable": res.stable,
+           "negative_eigenvalues": res.negative_eigenvalues, "energy": P.energies()["total"],
+           "wall_time_setup": t_setup, "wall_time_solve": wall}
+    return P, rec
+
+
+def solve_ribbon(prob: SlabProblem, start: str = "flat", step: float = 0.125, lift2d_size: float | None = None) -> dict:
+    """Solve the ribbon at opts.s from the given start; return the run record (iterations, timings).
+
+    Starts: ``flat`` (continuation in s), ``sphere`` (analytic zone), ``lift2d`` (the 2D free-thickness
+    model solved on the same S and h by :func:`sheet2d_ribbon`, in-plane size ``lift2d_size``
+    (default: the slab's mesh size), lifted by :meth:`SlabProblem.start_from_sheet`). For lift2d
+    the record's ``wall_time_solve`` includes the 2D set-up (incl. its JIT, cached after the first
+    run) and solve; ``sheet2d`` holds the 2D record.
+    """
     o = prob.opts
     t0 = time.perf_counter()
-    if start == "flat":
+    extra: dict = {}
+    if start == "lift2d":
+        size2d = lift2d_size or getattr(prob, "size", None)
+        if size2d is None or abs(getattr(prob, "width", 1.0) - 1.0) > 1e-14:
+            raise SlabError("start 'lift2d' needs a ribbon_problem of width 1 (and a 2D size)")
+        sheet, rec2 = sheet2d_ribbon(prob.length, float(prob.h.value), o.s0, o.s, size2d, comm=prob.comm)
+        t_lift = time.perf_counter()
+        extra["lift"] = prob.start_from_sheet(sheet.y)
+        extra["lift"]["wall_time"] = time.perf_counter() - t_lift
+        sheet.destroy()
+        extra["sheet2d"] = rec2
+        t3 = time.perf_counter()
+        r = prob.solve_step("lift2d start")
+        extra["wall_time_3d_solve"] = time.perf_counter() - t3
+        its, res_stable, neg, steps = [r.iterations], r.stable, r.negative_eigenvalues, []
+    elif start == "flat":
         prob.start_flat()
         steps = prob.continuation_s(o.s, step=step)
         its = [st.iterations for st in steps]
@@ -659,8 +799,8 @@ def solve_ribbon(prob: SlabProblem, start: str = "flat", step: float = 0.125) ->
         r = prob.solve_step("sphere start")
         its, res_stable, neg, steps = [r.iterations], r.stable, r.negative_eigenvalues, []
     else:
-        raise SlabError(f"unknown start {start!r} (flat | sphere; lift via SlabProblem.start_lift)")
-    return {"start": start, "newton_iterations": int(sum(its)), "newton_iterations_per_step": its,
+        raise SlabError(f"unknown start {start!r} (flat | sphere | lift2d; any lift via SlabProblem.start_lift)")
+    return {**extra, "start": start, "newton_iterations": int(sum(its)), "newton_iterations_per_step": its,
             "continuation_steps": len(its), "stable": res_stable, "negative_eigenvalues": neg,
             "al_outer_iterations": prob.al_iterations, "wall_time_solve": time.perf_counter() - t0,
             "s_values": [st.value for st in steps]}

@@ -132,3 +132,13 @@ def test_volume_energy_scale_and_newton_tolerance_follow_the_current_h():
     assert abs(prob.diagnostics()[0]["energy"]["per_2h_area"] - 3.0) < 1e-12
     prob.destroy()
     fresh.destroy()
+
+
+def test_graded_levels_refine_toward_both_ends_symmetrically():
+    lv = meshes.graded_levels(3.0, 0.1, 0.025, 0.3)
+    d = np.diff(lv)
+    assert abs(lv[0]) < 1e-15 and abs(lv[-1] - 3.0) < 1e-12 and len(d) % 2 == 0
+    assert np.allclose(lv + lv[::-1], 3.0, atol=1e-12)  # symmetric; L/2 is a line (even count)
+    assert abs(lv[len(lv) // 2] - 1.5) < 1e-12
+    assert 0.02 < d[0] < 0.03 and d[0] < d[1] < d[2] and abs(d.max() - 0.1) < 0.01
+    assert len(meshes.graded_levels(3.0, 0.1, 0.2, 0.3)) - 1 == 30  # edge >= size: uniform

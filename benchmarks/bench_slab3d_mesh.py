@@ -1,0 +1,211 @@
+"""Locking or edge layer? In-plane mesh study of the 3D slab (uniform vs graded) beside the 2D free-thickness model.
+
+Scene: the ribbon segment [0, L]×[0, 1] (L = 3), s₀ = 1/2 → s = 1, h = 0.01; 3D: P2, 1 layer, q = 2, AL
+κ = 10³, sphere start (``solver.slab3d``); 2D: ``Sheet2D`` model "blended-free" (P2 C⁰-IP) on the same
+segment and h (``solver.slab3d.sheet2d_ribbon``). Meshes: structured grids, uniform (``size``) or
+graded toward the four free edges (``meshes.graded_levels``: spacing ``edge`` at the edges growing
+linearly to ``size`` at distance ``glen``; in x and in y: anisotropic cells along the edges), and
+unstructured gmsh meshes, uniform (``gmsh``) or isotropically graded by the same size law of the
+distance to ∂S (``gmsh-graded``).
+
+Radii, all from least-squares sphere fits (``solver.diagnostics.fit_sphere``):
+
+* ``R_vert``: through the mesh vertices of the mid-surface (what the demos report; on a graded mesh
+  it over-weights the edges);
+* ``R_grid``: through a *fixed* 61×21 grid of reference points (the same points for every mesh and
+  model: comparable across meshes);
+* ``R_core``: the same grid restricted to the core x ∈ [0.5, L−0.5], y ∈ [0.2, 0.8] (away from the
+  edge layers, width ~√(hR) ≈ 0.14).
+
+One process per configuration (``--run``), appending a JSON line to
+``benchmarks/results/slab3d/mesh.jsonl``; ``--report`` prints the table with the ratio to the
+finest run of each model.
+
+    .venv/bookworm/bin/python benchmarks/bench_slab3d_mesh.py --run model=3d mesh=graded size=0.1 edge=0.025
+    .venv/bookworm/bin/python benchmarks/bench_slab3d_mesh.py --suite study
+    .venv/bookworm/bin/python benchmarks/bench_slab3d_mesh.py --report
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = Path(os.environ.get("NEMABLEND_MESH_BENCH", ROOT / "benchmarks" / "results" / "slab3d" / "mesh.jsonl"))
+DEFAULTS = {"model": "3d", "mesh": "uniform", "size": 0.1, "edge": 0.025, "glen": 0.3, "h": 0.01, "L": 3.0,
+            "start": "sphere", "degree": 2, "q": 2, "size2d": 0.0, "curv": "default"}
+
+SUITES = {
+    "uniform3d": [{"size": s} for s in (0.14, 0.1, 0.07, 0.05)],
+    "graded3d": [{"mesh": "graded", "size": 0.14, "edge": 0.035}, {"mesh": "graded", "size": 0.1, "edge": 0.035},
+                 {"mesh": "graded", "size": 0.1, "edge": 0.025}, {"mesh": "graded", "size": 0.07, "edge": 0.025}],
+    "uniform2d": [{"model": "2d", "size": s} for s in (0.1, 0.07, 0.05, 0.035, 0.025)],
+    "graded2d": [{"model": "2d", "mesh": "graded", "size": 0.1, "edge": 0.025}],
+    "lifted2d": [{"model": "2d", "size": s, "curv": "lifted"} for s in (0.1, 0.07, 0.05, 0.035)],
+}
+SUITES["gmsh3d"] = [{"mesh": "gmsh", "size": 0.1}, {"mesh": "gmsh-graded", "size": 0.1, "edge": 0.035},
+                    {"mesh": "gmsh", "size": 0.07}]
+SUITES["p3"] = [{"degree": 3, "q": 4, "size": 0.2}, {"degree": 3, "q": 4, "size": 0.14}]
+SUITES["starts"] = [{"start": st} for st in ("sphere", "lift2d", "flat")]
+SUITES["study"] = SUITES["graded3d"] + SUITES["uniform2d"] + SUITES["graded2d"] + SUITES["uniform3d"]
+
+
+def grid_points(L: float, nx: int = 61, ny: int = 21) -> np.ndarray:
+    X, Y = np.meshgrid(np.linspace(0, L, nx), np.linspace(0, 1, ny), indexing="ij")
+    return np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+
+
+def radii(P: np.ndarray, Y: np.ndarray, L: float) -> dict:
+    from solver.diagnostics import fit_sphere
+
+    core = (P[:, 0] >= 0.5 - 1e-12) & (P[:, 0] <= L - 0.5 + 1e-12) & (P[:, 1] >= 0.2 - 1e-12) & (P[:, 1] <= 0.8 + 1e-12)
+    g, c = fit_sphere(Y), fit_sphere(Y[core])
+    return {"R_grid": g["radius"], "rms_grid": g["rms"], "R_core": c["radius"], "rms_core": c["rms"]}
+
+
+def levels(c: dict):
+    import meshes
+
+    if c["mesh"] != "graded":
+        return None, None
+    return (meshes.graded_levels(c["L"], c["size"], c["edge"], c["glen"]),
+            meshes.graded_levels(1.0, c["size"], c["edge"], c["glen"]))
+
+
+def size_field(c: dict):
+    """Isotropic grading for gmsh: size edge + (size − edge)·d/glen (capped at size), d = distance to ∂S."""
+    L, sz, e, g = c["L"], c["size"], c["edge"], c["glen"]
+    return lambda x, y: min(sz, e + (sz - e) * max(min(x, L - x, y, 1.0 - y), 0.0) / g)
+
+
+def run_3d(c: dict) -> dict:
+    from solver.slab3d import SlabOptions, ribbon_problem, solve_ribbon
+
+    t0 = time.perf_counter()
+    opts = SlabOptions(h=c["h"], degree=int(c.get("degree", 2)), quadrature=int(c.get("q", 2)), verbose=False,
+                       prefix="meshbench_")
+    if c["mesh"] in ("gmsh", "gmsh-graded"):
+        prob = ribbon_problem(c["L"], c["size"], 1, opts, kind="gmsh",
+                              size_field=size_field(c) if c["mesh"] == "gmsh-graded" else None)
+    else:
+        xl, yl = levels(c)
+        prob = ribbon_problem(c["L"], c["size"], 1, opts, x_levels=xl, y_levels=yl)
+    t_setup = time.perf_counter() - t0
+    run = solve_ribbon(prob, c["start"], lift2d_size=c.get("size2d") or None)
+    d, _, _ = prob.diagnostics(ribbon_ends=(0.0, c["L"]))
+    P = grid_points(c["L"])
+    Y = P * np.array([1, 1, 0]) + prob.eval(prob.u, P)
+    rec = {"dofs": d["dofs"]["u"], "setup_s": t_setup, "solve_s": run["wall_time_solve"],
+           "newton_iterations": run["newton_iterations"], "al_outer": run["al_outer_iterations"],
+           "stable": run["stable"], "energy": d["energy"]["total"], "R_vert": d["midsurface"]["sphere_radius"],
+           "constraint_centroid_max": d["constraint_residual"]["centroid_max"], **radii(P, Y, c["L"]),
+           "newton_iterations_per_step": run["newton_iterations_per_step"],
+           **{k: run[k] for k in ("sheet2d", "lift", "wall_time_3d_solve") if k in run}}
+    prob.destroy()
+    return rec
+
+
+def run_2d(c: dict) -> dict:
+    from mpi4py import MPI
+
+    from solver import compat
+    from solver.diagnostics import fit_sphere
+    from solver.output import vertex_values, gather_rows
+    from solver.slab3d import eval_on_other_mesh, sheet2d_ribbon
+
+    comm = MPI.COMM_WORLD
+    xl, yl = levels(c)
+    P2, rec2 = sheet2d_ribbon(c["L"], c["h"], 0.5, 1.0, c["size"], comm=comm, prefix="meshbench2d_",
+                              x_levels=xl, y_levels=yl, curvature=None if c["curv"] == "default" else c["curv"])
+    pts = grid_points(c["L"])
+    Y = eval_on_other_mesh(P2.y, pts, comm)
+    _, yv = vertex_values(P2.y)
+    yv = gather_rows(yv, comm)
+    Rv = comm.bcast(fit_sphere(yv)["radius"] if comm.rank == 0 else None, root=0)
+    rec = {"dofs": rec2["dofs"], "setup_s": rec2["wall_time_setup"], "solve_s": rec2["wall_time_solve"],
+           "newton_iterations": rec2["newton_iterations"], "al_outer": rec2["outer_loops"], "stable": rec2["stable"],
+           "energy": rec2["energy"], "R_vert": Rv, "cells": rec2["cells"], "curvature2d": rec2["curvature"],
+           **radii(pts, Y, c["L"])}
+    P2.destroy()
+    _ = compat
+    return rec
+
+
+def report() -> None:
+    rows = [json.loads(x) for x in RESULTS.read_text().splitlines() if x.strip()] if RESULTS.exists() else []
+    if not rows:
+        print("no results yet")
+        return
+    print(f"segment [0, L]x[0, 1], s0 = 1/2 -> s = 1; R_vert: fit through the mesh vertices, R_grid: fixed "
+          f"61x21 grid, R_core: grid points with x in [0.5, L-0.5], y in [0.2, 0.8]; ratios to the finest run of the model "
+          f"(most dofs)")
+    for r in rows:
+        r["config"] = {**DEFAULTS, **r["config"]}
+    key = lambda r: (r["config"]["model"], r["config"]["L"], r["config"]["h"], r["config"]["start"],  # noqa: E731
+                     r["config"]["degree"], r["config"]["q"], r.get("curvature2d", "-"))
+    for k in sorted({key(r) for r in rows}):
+        rs = [r for r in rows if key(r) == k]
+        fine = max(rs, key=lambda r: r["dofs"])
+        print(f"\n{k[0]}, L = {k[1]}, h = {k[2]}, start {k[3]}, P{k[4]}" + (f", q = {k[5]}" if k[0] == "3d" else
+                                                                           f", curvature {k[6]}") +
+              f" (finest: {fine['config']['mesh']} size "
+              f"{fine['config']['size']}, {fine['dofs']} dofs)")
+        print(f"{'mesh':>8} {'size':>6} {'edge':>6} {'dofs':>7} {'wall s':>7} {'its':>5} {'energy':>17} {'R_vert':>8} "
+              f"{'R_grid':>8} {'R_core':>8} {'R_grid/fine':>11} {'R_core/fine':>11} {'stable':>6}")
+        for r in sorted(rs, key=lambda r: (r["config"]["mesh"], r["dofs"])):
+            c = r["config"]
+            edge = f"{c['edge']:.3g}" if "graded" in c["mesh"] else "-"
+            print(f"{c['mesh']:>8} {c['size']:>6.3g} {edge:>6} {r['dofs']:>7} {r['setup_s'] + r['solve_s']:>7.1f} "
+                  f"{r['newton_iterations']:>5} {r['energy']:>17.12e} {r['R_vert']:>8.4f} {r['R_grid']:>8.4f} "
+                  f"{r['R_core']:>8.4f} {r['R_grid'] / fine['R_grid']:>11.4f} {r['R_core'] / fine['R_core']:>11.4f} "
+                  f"{str(r['stable']):>6}")
+            if "sheet2d" in r:
+                s2 = r["sheet2d"]
+                print(f"{'':>8} lift2d: 2D ({s2.get('curvature', 'c0ip')}) {s2['dofs']} dofs, {s2['newton_iterations']} Newton its "
+                      f"({s2['outer_loops']} outer loops), {s2['wall_time_setup'] + s2['wall_time_solve']:.1f} s; "
+                      f"lift {r['lift']['wall_time']:.2f} s; 3D Newton {r['newton_iterations']} its, "
+                      f"{r['wall_time_3d_solve']:.1f} s")
+            if len(r.get("newton_iterations_per_step", [])) > 1:
+                print(f"{'':>8} per continuation step: {r['newton_iterations_per_step']}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", nargs="*", help="one configuration KEY=VALUE (keys: %s)" % ", ".join(DEFAULTS))
+    ap.add_argument("--suite", choices=sorted(SUITES))
+    ap.add_argument("--report", action="store_true")
+    a = ap.parse_args()
+    if a.run is not None:
+        cfg = dict(DEFAULTS)
+        for kv in a.run:
+            k, v = kv.split("=")
+            if k not in DEFAULTS:
+                raise SystemExit(f"unknown key {k!r}; use {sorted(DEFAULTS)}")
+            cfg[k] = type(DEFAULTS[k])(v)
+        rec = {"config": cfg, **(run_3d(cfg) if cfg["model"] == "3d" else run_2d(cfg))}
+        from mpi4py import MPI
+
+        rec["ranks"] = MPI.COMM_WORLD.size
+        if MPI.COMM_WORLD.rank == 0:
+            RESULTS.parent.mkdir(parents=True, exist_ok=True)
+            with RESULTS.open("a") as f:
+                f.write(json.dumps(rec, default=float) + "\n")
+            print(json.dumps(rec, default=float), flush=True)
+    elif a.suite:
+        for cfg in SUITES[a.suite]:
+            args = [f"{k}={v}" for k, v in cfg.items()]
+            print(f"--- {a.suite}: {' '.join(args)}", flush=True)
+            subprocess.run([sys.executable, __file__, "--run", *args], cwd=ROOT, check=False)
+    if a.report:
+        report()
+
+
+if __name__ == "__main__":
+    main()

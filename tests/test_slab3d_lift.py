@@ -1,0 +1,63 @@
+"""Lifting a 2D sheet solution into the 3D slab (``SlabProblem.start_from_sheet``, start ``lift2d``).
+
+References (independent of the code under test):
+- cross-mesh evaluation: a quadratic field is represented exactly by P2, so its values at the slab's
+  nodes (another mesh, another partition under mpirun) equal the closed form to round-off;
+- the lift of an affine in-plane stretch y = diag(a, b)·x uses the free-thickness thickness stretch
+  1/J (J = ab the area stretch), so the lifted F = diag(a, b, 1/(ab)) is isochoric: det F = 1 at every
+  centroid to round-off (the slab's own constraint, evaluated by its own kernel);
+- the lift2d start and the analytic sphere start reach the same certified local minimum (the 2D solve
+  only changes the path): energies agree to the AL/Newton tolerance, 1e-8 relative (measured 1e-15).
+"""
+from __future__ import annotations
+
+import dolfinx
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+import meshes
+from solver import compat
+from solver.slab3d import SlabOptions, SlabProblem, eval_on_other_mesh, ribbon_problem, solve_ribbon
+
+
+def _quadratic(x):
+    return np.vstack([x[0] ** 2, x[0] * x[1], x[1] ** 2 + 1.0])
+
+
+@pytest.mark.mpi
+def test_cross_mesh_evaluation_and_isochoric_lift_of_an_affine_sheet():
+    comm = MPI.COMM_WORLD
+    md2 = meshes.rectangle_2d(1.0, 1.0, size=0.25, comm=comm)
+    V2 = compat.function_space(md2.mesh, "Lagrange", 2, (3,))
+    q = dolfinx.fem.Function(V2, name="quadratic")
+    q.interpolate(_quadratic)
+    md3 = meshes.slab_3d(meshes.rectangle_triangulation(1.0, 1.0, 0.2, comm=comm), layers=1, h=1.0, comm=comm)
+    prob = SlabProblem(md3, 0.3, SlabOptions(h=0.05, verbose=False, prefix="lifttest_"))
+    X = prob.V.tabulate_dof_coordinates()
+    X = np.column_stack([X[:, 0], X[:, 1], 0 * X[:, 0]])
+    vals = eval_on_other_mesh(q, X, comm)
+    assert np.abs(vals - _quadratic(X.T).T).max() < 1e-12
+    a, b = 1.2, 0.9
+    q.interpolate(lambda x: np.vstack([a * x[0], b * x[1], 0 * x[0]]))
+    info = prob.start_from_sheet(q)
+    assert abs(info["J_min"] - a * b) < 1e-12 and abs(info["J_max"] - a * b) < 1e-12
+    Jc = prob.centroid_J()
+    n = prob.Q.dofmap.index_map.size_local
+    assert comm.allreduce(float(np.abs(Jc[:n] - 1).max()), op=MPI.MAX) < 1e-12
+    prob.destroy()
+
+
+def test_lift2d_start_reaches_the_sphere_start_state():
+    out = {}
+    for start in ("sphere", "lift2d"):
+        prob = ribbon_problem(2.0, 0.2, 1, SlabOptions(h=0.01, verbose=False, prefix=f"liftcmp_{start}_"))
+        run = solve_ribbon(prob, start)
+        d, _, _ = prob.diagnostics()
+        assert run["stable"] and run["negative_eigenvalues"] == 0, start
+        out[start] = (d["energy"]["total"], d["midsurface"]["sphere_radius"], run)
+        prob.destroy()
+    (Es, Rs, _), (El, Rl, rl) = out["sphere"], out["lift2d"]
+    assert abs(El - Es) < 1e-8 * Es, (El, Es)
+    assert abs(Rl - Rs) < 1e-5 * Rs, (Rl, Rs)
+    assert rl["sheet2d"]["stable"] and rl["sheet2d"]["model"] == "2d-blended-free"
