@@ -66,10 +66,42 @@ def jit_options(extra: dict | None = None) -> dict:
     failed with "JIT compilation timed out").
     """
     opts: dict[str, Any] = {"cache_dir": str(jit_cache_dir()), "cffi_extra_compile_args": ["-O2"],
-                            "timeout": 600}
+                            "timeout": JIT_TIMEOUT}
+    _clean_stale_jit(opts["cache_dir"])
     if extra:
         opts.update(extra)
     return opts
+
+
+JIT_TIMEOUT = 600  #: seconds a process waits for another one compiling the same form
+_CLEANED: set[str] = set()
+
+
+def _clean_stale_jit(cache_dir: str) -> None:
+    """Remove *stale* claims of the JIT cache, once per process and directory.
+
+    FFCx claims a form by creating ``<module>.c`` and marks it done with ``<module>.c.cached``;
+    every other process waits (up to ``timeout``) for the marker. A compiling process that was
+    killed leaves the claim behind, and every later process waited the full timeout for it and
+    then failed (measured: a test run stalled for 17 min on two claims left hours earlier). A
+    claim older than twice the timeout without its marker cannot belong to a live compile (the
+    largest forms here compile in ~3 min): it is removed so the form is compiled anew.
+    """
+    if cache_dir in _CLEANED:
+        return
+    _CLEANED.add(cache_dir)
+    import time as _time
+
+    d = Path(cache_dir)
+    if not d.is_dir():
+        return
+    now = _time.time()
+    for c in d.glob("*.c"):
+        try:
+            if not c.with_suffix(".c.cached").exists() and now - c.stat().st_mtime > 2 * JIT_TIMEOUT:
+                os.remove(c)
+        except OSError:  # another process removed or completed it meanwhile
+            pass
 
 
 # --------------------------------------------------------------------------- elements and spaces

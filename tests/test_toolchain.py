@@ -58,3 +58,22 @@ def test_bulk_energy_of_homogeneous_deformation(case):
     # the volume, assembled and allreduced the same way, is exact too (a partition-independent check)
     vol = assemble_scalar(compat.form(dolfinx.fem.Constant(msh, np.float64(1.0)) * ufl.dx(domain=msh)), comm)
     assert abs(vol - 0.2) < 1e-14
+
+
+def test_stale_jit_claims_are_removed(tmp_path):
+    """A killed compile leaves ``<module>.c`` without ``.c.cached``: every later process would wait
+    the full JIT timeout for it. Old claims go, live (recent) claims and finished modules stay."""
+    import os
+    import time
+
+    from solver import compat
+
+    old = time.time() - 3 * compat.JIT_TIMEOUT
+    stale, live, done = tmp_path / "stale.c", tmp_path / "live.c", tmp_path / "done.c"
+    for f in (stale, live, done):
+        f.write_text("")
+    (tmp_path / "done.c.cached").write_text("")
+    for f in (stale, done):
+        os.utime(f, (old, old))
+    compat._clean_stale_jit(str(tmp_path))
+    assert not stale.exists() and live.exists() and done.exists()
