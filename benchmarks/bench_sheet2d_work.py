@@ -1,6 +1,6 @@
 """Work-precision of the 2D solver: degree × mesh × curvature discretisation × quadrature degree.
 
-Scene A (default): the clamped cylinder (exact solution, ``solver.sheet2d.clamped_cylinder``).
+Scene A (default): the clamped cylinder (lifted Hessian, lagged C0-IP and penalty-only rows) (exact solution, ``solver.sheet2d.clamped_cylinder``).
 Scene B (``--ribbon``): the sphere ribbon at h (errors against the model's analytic h → 0 zone,
 so they mix discretisation and finite-thickness error; use the finest run as the reference for
 pure discretisation error).
@@ -27,8 +27,10 @@ from solver.sheet2d import Sheet2DOptions, clamped_cylinder, run_ribbon  # noqa:
 def cylinder(args) -> list[dict]:
     rows = []
     print(f"{'P':>2} {'curv':>7} {'qdeg':>4} {'n':>3} {'dofs':>6} {'its':>4} {'t_solve':>8} {'energy err':>11} {'H2 err':>9}")
-    configs = [(2, "c0ip", None, n) for n in (4, 8, 16)] + [(3, "c0ip", None, n) for n in (4, 8)] \
+    configs = [(2, "lifted", None, n) for n in (4, 8, 16)] \
+        + [(2, "c0ip", None, n) for n in (4, 8, 16)] + [(3, "c0ip", None, n) for n in (4, 8)] \
         + [(2, "c0ip", 2, 8), (2, "c0ip", 6, 8), (3, "c0ip", 4, 8)] + [(2, "penalty", None, n) for n in (4, 8, 16)]
+    configs = [c for c in configs if c[1] in args.curvatures]
     for k, curv, q, n in configs:
         r = clamped_cylinder(n, k, curvature=curv, quadrature_degree=q, prefix=f"bw_{k}_{curv}_{q}_")
         row = {"degree": k, "curvature": curv, "quadrature_degree": q or 2 * k, "n": n, **{x: r[x] for x in (
@@ -60,9 +62,12 @@ def main() -> None:
     p.add_argument("--ribbon", action="store_true")
     p.add_argument("--h", type=float, default=0.01)
     p.add_argument("--model", default="blended")
+    p.add_argument("--curvatures", nargs="+", default=["lifted", "c0ip", "penalty"])
     a = p.parse_args()
     rows = ribbon(a) if a.ribbon else cylinder(a)
     tag = f"ribbon_{a.model}_h{a.h}" if a.ribbon else "cylinder"
+    if a.curvatures != ["lifted", "c0ip", "penalty"]:
+        tag += "_" + "_".join(a.curvatures)
     path = Path(__file__).resolve().parent / "results" / f"sheet2d_work_{tag}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(rows, indent=1, default=float))

@@ -18,9 +18,12 @@ with a 3-component unknown y). Models (``--model``):
 * ``stretch`` — h f₁ only (with det C = 1): no bending, no shape selection (a degenerate
   minimisation, shown for comparison only).
 
-Curvature: C⁰ interior penalty with a consistency term (``solver/sheet2d.py``); the minimiser is
-the shared inertia-controlled Newton (``solver/newton.py``), rigid motions are removed by a 3-2-1
-point support, and the final state carries the stability certificate (MUMPS inertia).
+Curvature: P2 with the *lifted discrete Hessian* H_h(y), the L² projection onto DG0 of the
+distributional Hessian of the C⁰ field y (the elementwise ∇²y minus the jumps of ∂_n y on the
+edges), so that E_h(y) = ∫ W(∇y, H_h(y)) + a jump penalty is one energy, minimised exactly by the
+shared inertia-controlled Newton (``solver/newton.py``; H_h = P y is eliminated by the chain rule).
+Rigid motions are removed by a 3-2-1 point support, and the final state carries the stability
+certificate (MUMPS inertia).
 
 Defaults: the paper's model, h = 0.01, P2 on 80 × 8 cells (about 7 min serial here). The energy is
 mesh-converged to ~1e-5 there (40 × 4 and 80 × 8 differ by 1.6e-5 relative, both within 1e-5 of the
