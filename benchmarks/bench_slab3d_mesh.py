@@ -40,7 +40,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(os.environ.get("NEMABLEND_MESH_BENCH", ROOT / "benchmarks" / "results" / "slab3d" / "mesh.jsonl"))
 DEFAULTS = {"model": "3d", "mesh": "uniform", "size": 0.1, "edge": 0.025, "glen": 0.3, "h": 0.01, "L": 3.0,
-            "start": "sphere", "degree": 2, "q": 2, "size2d": 0.0, "curv": "default"}
+            "start": "sphere", "degree": 2, "q": 2, "size2d": 0.0, "curv": "default", "layers": 1}
 
 SUITES = {
     "uniform3d": [{"size": s} for s in (0.14, 0.1, 0.07, 0.05)],
@@ -92,11 +92,11 @@ def run_3d(c: dict) -> dict:
     opts = SlabOptions(h=c["h"], degree=int(c.get("degree", 2)), quadrature=int(c.get("q", 2)), verbose=False,
                        prefix="meshbench_")
     if c["mesh"] in ("gmsh", "gmsh-graded"):
-        prob = ribbon_problem(c["L"], c["size"], 1, opts, kind="gmsh",
+        prob = ribbon_problem(c["L"], c["size"], int(c["layers"]), opts, kind="gmsh",
                               size_field=size_field(c) if c["mesh"] == "gmsh-graded" else None)
     else:
         xl, yl = levels(c)
-        prob = ribbon_problem(c["L"], c["size"], 1, opts, x_levels=xl, y_levels=yl)
+        prob = ribbon_problem(c["L"], c["size"], int(c["layers"]), opts, x_levels=xl, y_levels=yl)
     t_setup = time.perf_counter() - t0
     run = solve_ribbon(prob, c["start"], lift2d_size=c.get("size2d") or None)
     d, _, _ = prob.diagnostics(ribbon_ends=(0.0, c["L"]))
@@ -145,18 +145,20 @@ def report() -> None:
         return
     print(f"segment [0, L]x[0, 1], s0 = 1/2 -> s = 1; R_vert: fit through the mesh vertices, R_grid: fixed "
           f"61x21 grid, R_core: grid points with x in [0.5, L-0.5], y in [0.2, 0.8]; ratios to the finest run of the model "
-          f"(most dofs)")
+          f"and discretisation (most dofs, any start)")
     for r in rows:
         r["config"] = {**DEFAULTS, **r["config"]}
     key = lambda r: (r["config"]["model"], r["config"]["L"], r["config"]["h"], r["config"]["start"],  # noqa: E731
-                     r["config"]["degree"], r["config"]["q"], r.get("curvature2d", "-"))
+                     r["config"]["degree"], r["config"]["q"], r.get("curvature2d", "-"), r["config"]["layers"])
     for k in sorted({key(r) for r in rows}):
         rs = [r for r in rows if key(r) == k]
-        fine = max(rs, key=lambda r: r["dofs"])
-        print(f"\n{k[0]}, L = {k[1]}, h = {k[2]}, start {k[3]}, P{k[4]}" + (f", q = {k[5]}" if k[0] == "3d" else
+        # the finest run of the same discretisation, whatever its start (the start changes the path only)
+        same = [r for r in rows if key(r)[:3] == k[:3] and key(r)[4:] == k[4:]]
+        fine = max(same, key=lambda r: r["dofs"])
+        print(f"\n{k[0]}, L = {k[1]}, h = {k[2]}, start {k[3]}, P{k[4]}" + (f", q = {k[5]}, {k[7]} layer(s)" if k[0] == "3d" else
                                                                            f", curvature {k[6]}") +
-              f" (finest: {fine['config']['mesh']} size "
-              f"{fine['config']['size']}, {fine['dofs']} dofs)")
+              f" (finest: {fine['config']['mesh']} size {fine['config']['size']}, {fine['dofs']} dofs, "
+              f"start {fine['config']['start']})")
         print(f"{'mesh':>8} {'size':>6} {'edge':>6} {'dofs':>7} {'wall s':>7} {'its':>5} {'energy':>17} {'R_vert':>8} "
               f"{'R_grid':>8} {'R_core':>8} {'R_grid/fine':>11} {'R_core/fine':>11} {'stable':>6}")
         for r in sorted(rs, key=lambda r: (r["config"]["mesh"], r["dofs"])):

@@ -17,11 +17,15 @@ displacements), rigid motions removed by a 3-2-1 point support on the mid-surfac
 **Default run.** h = 0.01 on a *segment* of the ribbon, [0, 3]×[0, 1] (the ribbon is invariant
 along x: a shorter piece with free ends still curves into a sphere-like zone, but its free ends
 relax over a length ~√(hR), which biases the fitted radius; ``--length full`` takes the paper's
-ℓ = 2π/|d₁₁| ≈ 10.88), in-plane size 0.07 ≈ √(hR)/2 and 1 layer of P2 through the thickness,
-started from the analytic sphere zone (≈ 2 min serial). Accuracy (docs/solver3d.md, refinement
-study): membrane locking leaves the fitted radius ≈ 15 % above its mesh-converged value at this
-size (≈ 7 % at size 0.05); the 1 % the issue asks for would need size ≈ 0.03 (≈ 200k dofs), beyond
-this machine. More layers make it worse (flatter tetrahedra lock more).
+ℓ = 2π/|d₁₁| ≈ 10.88), in-plane size 0.05 and 1 layer of P2 through the thickness (44 649 dofs),
+started from the 2D free-thickness solution on the same segment and h, lifted into the slab
+(``--start lift2d``: 33 instead of 88 Newton iterations from the analytic sphere; ≈ 100 s serial).
+Accuracy (docs/solver3d.md, mesh study): the fitted radius is **not mesh-converged** — membrane
+locking of the P2 tetrahedra in the interior, not the free-edge layer (grading toward the edges
+does not help). Measured on this segment: R = 2.266 at size 0.05, 2.210 at 0.035, 2.169 at 0.025
+(176k dofs, 15 min serial, the finest run); the default is 4.5 % above the finest, whose own error is
+unknown (the refinement has no settled rate), and no affordable mesh is within 1 %. More layers
+make coarse meshes worse (flatter tetrahedra lock more).
 
     mpirun -n 2 .venv/bookworm/bin/python demos/sphere_ribbon_3d.py --out results/ribbon3d
 
@@ -48,11 +52,13 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--h", type=float, default=0.01, help="half-thickness (units of the width)")
     ap.add_argument("--out", default="results/sphere_ribbon_3d", help="output folder")
     ap.add_argument("--length", default="3.0", help="ribbon length, or 'full' for the paper's ℓ")
-    ap.add_argument("--size", type=float, default=0.07, help="in-plane element size")
+    ap.add_argument("--size", type=float, default=0.05, help="in-plane element size (docs/solver3d.md, mesh study)")
     ap.add_argument("--layers", type=int, default=1, help="layers through the thickness")
-    ap.add_argument("--start", default="sphere", choices=["sphere", "flat", "lift2d"],
+    ap.add_argument("--start", default="lift2d", choices=["sphere", "flat", "lift2d"],
                     help="start strategy: analytic sphere zone, flat + continuation in s, or the 2D free-thickness "
                          "solution (same S and h) lifted into the slab")
+    ap.add_argument("--size2d", type=float, default=0.07,
+                    help="in-plane size of the 2D solve of --start lift2d (its radius is converged to 1e-4 at 0.07)")
     ap.add_argument("--s0", type=float, default=0.5)
     ap.add_argument("--s", type=float, default=1.0)
     ap.add_argument("--kappa", type=float, default=1000.0, help="augmented-Lagrangian penalty")
@@ -76,8 +82,8 @@ def main(argv=None) -> dict:
     print0(f"sphere ribbon 3D: {length:.4g} x 1 x 2h, h = {a.h}, size {a.size}, {a.layers} layer(s), "
            f"dofs {prob.dofs()}, {comm.size} rank(s)")
 
-    # --- solve: sphere start (or flat + continuation in s, or a lifted 2D solution), AL outer loop, certificate
-    run = solve_ribbon(prob, a.start)
+    # --- solve: the lifted 2D solution (or the sphere, or flat + continuation in s), AL outer loop, certificate
+    run = solve_ribbon(prob, a.start, lift2d_size=a.size2d)
     print0(f"solved from the {a.start} start: {run['newton_iterations']} Newton iterations, "
            f"{run['al_outer_iterations']} AL updates, stable = {run['stable']}")
 
@@ -104,7 +110,7 @@ def main(argv=None) -> dict:
     ref_energy = 3 * float(rib.rho) ** (-1 / 3) * prob.vol  # the free-body (h → 0) stretching minimum
     summary = {
         "scene": {"name": "sphere_ribbon_3d", "length": length, "width": 1.0, "size": a.size, "layers": a.layers,
-                  "start": a.start, "kappa": a.kappa, "quadrature": a.quadrature, "director": "ribbon"},
+                  "start": a.start, **({"size2d": a.size2d} if a.start == "lift2d" else {}), "kappa": a.kappa, "quadrature": a.quadrature, "director": "ribbon"},
         "model": "3d", "h": a.h, "s0": a.s0, "s": a.s, "ranks": comm.size,
         "dofs": diag["dofs"], "wall_time_s": phases,
         "continuation_steps": run["continuation_steps"], "newton_iterations": run["newton_iterations"],
