@@ -121,6 +121,18 @@ def report() -> None:
             print(f"| {r['ny']} | {r['nx']} | {r['dofs']} | {r['h']} | {r['newton_iterations']} | {r['wall_s']:.0f} | "
                   f"{r['f1_h'] - r['f1_exact']:.3e} | {r['next_term_over_h3'] / r['f3A_exact']:.4f} | {r['R']:.4f} | "
                   f"{r['shape_rms']:.3e} | {r['egregium_l2_y<0.9']:.3f} | {r['stable']} |")
+        # mesh convergence at fixed h: successive differences between the ny levels (each ny doubles)
+        print("\nmesh convergence at fixed h (ny → 2ny differences; order = log2 of their ratio):")
+        for h in sorted({r["h"] for r in sel}, reverse=True):
+            lv = sorted((r for r in sel if r["h"] == h), key=lambda r: r["ny"])
+            if len(lv) < 2:
+                continue
+            for name, f in (("E/(hA)", lambda r: r["f1_h"]), ("R", lambda r: r["R"]),
+                            ("shape rms", lambda r: r["shape_rms"])):
+                d = [f(b) - f(a) for a, b in zip(lv[:-1], lv[1:])]
+                order = (f"{np.log2(abs(d[-2] / d[-1])):.2f}" if len(d) >= 2 and d[-1] != 0 else "–")
+                print(f"  h = {h}: {name}: " + ", ".join(f"ny {a['ny']}→{b['ny']}: {x:+.3e}" for a, b, x in
+                                                     zip(lv[:-1], lv[1:], d)) + f"; order {order}")
         for ny in sorted({r["ny"] for r in sel}):
             s = [r for r in sel if r["ny"] == ny]
             if len(s) >= 3:
