@@ -25,7 +25,7 @@ locking of the P2 tetrahedra in the interior, not the free-edge layer (grading t
 does not help). Measured on this segment: R = 2.266 at size 0.05, 2.210 at 0.035, 2.169 at 0.025
 (176k dofs, 15 min serial, the finest run); the default is 4.5 % above the finest, whose own error is
 unknown (the refinement has no settled rate), and no affordable mesh is within 1 %. More layers
-make coarse meshes worse (flatter tetrahedra lock more).
+make it worse (flatter tetrahedra lock more: 2 layers at size 0.035 give R = 2.298).
 
     mpirun -n 2 .venv/bookworm/bin/python demos/sphere_ribbon_3d.py --out results/ribbon3d
 
