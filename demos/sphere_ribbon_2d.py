@@ -25,13 +25,15 @@ shared inertia-controlled Newton (``solver/newton.py``; H_h = P y is eliminated 
 Rigid motions are removed by a 3-2-1 point support, and the final state carries the stability
 certificate (MUMPS inertia).
 
-Defaults: the paper's model, h = 0.01, P2 on 80 × 8 cells (about 7 min serial here). The energy is
-mesh-converged to ~1e-5 there (40 × 4 and 80 × 8 differ by 1.6e-5 relative, both within 1e-5 of the
-analytic zone's energy), the *shape* is not (R = 2.81 on 40 × 4, 2.38 on 80 × 8): see
-docs/solver2d.md. ``--nx 40 --ny 4`` runs in ~4 min on 2 ranks.
+Defaults: the paper's model, h = 0.01, P2 on 88 × 8 cells (ny ∝ 1/√h for other h, square-ish cells). The energy
+there is within ~1e-6 of the mesh limit (the issue's target is 1e-4): E/(hA) changes by 8e-6
+relative from 44 × 4 to 88 × 8 and by 1.3e-6 from 88 × 8 to 174 × 16, observed order 2.7; the
+radius is within ≈ 1.2 % of its mesh limit at this h (R = 2.229, 2.203 on 174 × 16) — and 20 %
+above the h → 0 zone's R₀ = 1.861: the finite-h sheet with free edges is flatter than the limit
+(docs/solver2d.md, benchmarks/results/sheet2d_ribbon/). ``--nx 40 --ny 4`` runs in < 1 min.
 
 Run: ``mpirun -n 2 .venv/bookworm/bin/python demos/sphere_ribbon_2d.py --out results/ribbon2d``.
-Writes summary.json, midsurface.csv, fields.xdmf (ParaView: displacement, H, K, K_egregium, â₁,
+Writes summary.json, midsurface.csv, fields.xdmf (ParaView: displacement, H, K, K_egregium, K − K_egregium, â₁,
 principal curvatures and direction, the angle φ, densities, det C − 1) and ribbon.png.
 """
 from __future__ import annotations
@@ -65,10 +67,12 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     import math
 
-    # default mesh: 80 x 8 at h = 0.01 (the affordable one: ~7 min serial, docs/solver2d.md), scaled
-    # like 1/sqrt(h) — the resolution rule size <= sqrt(hR)/2 would need 160 x 15 at h = 0.01
+    # default mesh: 88 x 8 at h = 0.01 (energy within ~1e-6 of the mesh limit: docs/solver2d.md),
+    # ny scaled like 1/sqrt(h) (the free-edge layer has width ~sqrt(hR)); nx as in the benchmark
+    from forms.ribbon import SphereRibbon
+
     ny = a.ny or max(4, 2 * round(4 * math.sqrt(0.01 / a.h)))
-    nx = a.nx or 10 * ny
+    nx = a.nx or 2 * round(SphereRibbon(a.s0, a.s).ell * ny / 2)
     # defaults of Sheet2DOptions: P2 with the lifted Hessian, AL with the adaptive penalty from
     # κ̂ = 10 (a stiff κ̂ = 1e3 from the start makes the Newton creep on the ribbon: docs/solver2d.md)
     opts = Sheet2DOptions(model=a.model, h=a.h, s0=a.s0, s=a.s, degree=a.degree,

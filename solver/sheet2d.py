@@ -638,6 +638,7 @@ def field_expressions(P: Sheet2D, lambda1: float | None = None, metric_scale: fl
            "f_stretching": W["stretching"], "f_bending": W["bending"], "detC_minus_1": ufl.det(C) - 1.0}
     if lambda1 is not None:  # metric_scale: the free-thickness optimum is rho^(1/6) C0, K scales by its inverse
         out["K_egregium"] = kin.theorema_egregium_K(P.m, lambda1) / metric_scale
+        out["K_minus_K_egregium"] = K - out["K_egregium"]  # the theorema egregium residual, pointwise
     return out
 
 
@@ -811,7 +812,7 @@ def run_ribbon(opts: Sheet2DOptions, nx: int, ny: int, outdir=None, start: str =
             summary["files"]["midsurface"] = "midsurface.csv"
             if write_fields:
                 f = field_expressions(P, ref.lambda1, msc)
-                names = ["y", "H", "K", "K_egregium", "a1hat", "kappa1", "kappa2", "phi", "tau1",
+                names = ["y", "H", "K", "K_egregium", "K_minus_K_egregium", "a1hat", "kappa1", "kappa2", "phi", "tau1",
                          "f_stretching", "f_bending", "detC_minus_1"]
                 output.write_xdmf(outdir / "fields.xdmf", msh, [P.y - ufl.as_vector([P.x[0], P.x[1], 0.0])]
                                   + [f[n] for n in names[1:]], ["displacement"] + names[1:])
