@@ -40,7 +40,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(os.environ.get("NEMABLEND_MESH_BENCH", ROOT / "benchmarks" / "results" / "slab3d" / "mesh.jsonl"))
 DEFAULTS = {"model": "3d", "mesh": "uniform", "size": 0.1, "edge": 0.025, "glen": 0.3, "h": 0.01, "L": 3.0,
-            "start": "sphere", "degree": 2, "q": 2, "size2d": 0.0, "curv": "default", "layers": 1}
+            "start": "sphere", "degree": 2, "q": 2, "size2d": 0.0, "curv": "default", "layers": 1,
+            "kappa": 1000.0}
 
 SUITES = {
     "uniform3d": [{"size": s} for s in (0.14, 0.1, 0.07, 0.05)],
@@ -52,7 +53,7 @@ SUITES = {
 }
 SUITES["gmsh3d"] = [{"mesh": "gmsh", "size": 0.1}, {"mesh": "gmsh-graded", "size": 0.1, "edge": 0.035},
                     {"mesh": "gmsh", "size": 0.07}]
-SUITES["p3"] = [{"degree": 3, "q": 4, "size": 0.2}, {"degree": 3, "q": 4, "size": 0.14}]
+SUITES["p3"] = [{"degree": 3, "q": 4, "size": sz, "start": "lift2d", "size2d": 0.07} for sz in (0.2, 0.14, 0.1)]
 SUITES["starts"] = [{"start": st} for st in ("sphere", "lift2d", "flat")]
 SUITES["study"] = SUITES["graded3d"] + SUITES["uniform2d"] + SUITES["graded2d"] + SUITES["uniform3d"]
 
@@ -90,7 +91,7 @@ def run_3d(c: dict) -> dict:
 
     t0 = time.perf_counter()
     opts = SlabOptions(h=c["h"], degree=int(c.get("degree", 2)), quadrature=int(c.get("q", 2)), verbose=False,
-                       prefix="meshbench_")
+                       prefix="meshbench_", kappa=float(c.get("kappa", 1000.0)))
     if c["mesh"] in ("gmsh", "gmsh-graded"):
         prob = ribbon_problem(c["L"], c["size"], int(c["layers"]), opts, kind="gmsh",
                               size_field=size_field(c) if c["mesh"] == "gmsh-graded" else None)
@@ -149,13 +150,14 @@ def report() -> None:
     for r in rows:
         r["config"] = {**DEFAULTS, **r["config"]}
     key = lambda r: (r["config"]["model"], r["config"]["L"], r["config"]["h"], r["config"]["start"],  # noqa: E731
-                     r["config"]["degree"], r["config"]["q"], r.get("curvature2d", "-"), r["config"]["layers"])
+                     r["config"]["degree"], r["config"]["q"], r.get("curvature2d", "-"), r["config"]["layers"],
+                     r["config"]["kappa"])
     for k in sorted({key(r) for r in rows}):
         rs = [r for r in rows if key(r) == k]
         # the finest run of the same discretisation, whatever its start (the start changes the path only)
         same = [r for r in rows if key(r)[:3] == k[:3] and key(r)[4:] == k[4:]]
         fine = max(same, key=lambda r: r["dofs"])
-        print(f"\n{k[0]}, L = {k[1]}, h = {k[2]}, start {k[3]}, P{k[4]}" + (f", q = {k[5]}, {k[7]} layer(s)" if k[0] == "3d" else
+        print(f"\n{k[0]}, L = {k[1]}, h = {k[2]}, start {k[3]}, P{k[4]}" + (f", q = {k[5]}, {k[7]} layer(s), kappa {k[8]:g}" if k[0] == "3d" else
                                                                            f", curvature {k[6]}") +
               f" (finest: {fine['config']['mesh']} size {fine['config']['size']}, {fine['dofs']} dofs, "
               f"start {fine['config']['start']})")

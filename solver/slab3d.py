@@ -10,7 +10,9 @@ Formulation (``docs/solver3d.md``; forms in ``forms/slab.py``):
   min_u E[u] + ∫ −λ(J−1) + ½κ(J−1)² dV (constraint terms at the cell centroids, the DG0 points) is a
   pure minimisation solved by ``solver.newton.InertiaNewton`` (0 negative pivots expected); the
   outer update λ ← λ − κ(J−1) at the centroids drives max|J−1| at the centroids below ``al_tol``
-  (linear convergence with factor ≈ μ/κ). ``"penalty"``: the quasi-incompressible baseline (no
+  (linear convergence with factor ≈ μ/κ). P3 (``degree=3``): the constraint is the *cell mean* of J
+  (energy rule) and the penalty ½κ(J−1)² acts at the energy's quadrature points — the centroid alone
+  leaves P3 compression modes and the energy unbounded below; this variant is κ-dependent. ``"penalty"``: the quasi-incompressible baseline (no
   λ updates, error O(1/κ));
 * rigid motions: a **3-2-1 point support** on the mid-surface — P₁ (the vertex of S nearest its
   centroid) fixes u, P₂ (nearest P₁ + d e₁) fixes u₂, u₃, P₃ (nearest P₁ + d e₂) fixes u₃. Six
@@ -40,9 +42,11 @@ from typing import Any, Callable
 
 import dolfinx
 import dolfinx.fem
+import dolfinx.fem.petsc
 import numpy as np
 import ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from forms import slab as slabforms
 from forms.energies import free_thickness_stretches, rho
@@ -62,7 +66,7 @@ class SlabOptions:
     s0: float = 0.5
     s: float = 1.0
     h: float = 0.01
-    degree: int = 2  #: Lagrange degree of u
+    degree: int = 2  #: Lagrange degree of u (2 or 3; 3 uses the cell-mean constraint, docs/solver3d.md "P3")
     quadrature: int = 2  #: quadrature degree of the energy density (UFL's estimate is far higher)
     incompressibility: str = "al"  #: "al" (exact, default) or "penalty" (quasi-incompressible)
     kappa: float = 1000.0  #: AL/penalty parameter (units of the energy density; see docs/solver3d.md)
@@ -85,6 +89,8 @@ class SlabOptions:
             raise SlabError(f"the half-thickness h must be positive (got {self.h})")
         if self.degree < 2:
             raise SlabError("u needs degree >= 2 (P1 tetrahedra lock under det F = 1)")
+        if self.degree > 3:
+            raise SlabError(f"degree {self.degree}: only P2 (centroid constraint) and P3 (cell-mean constraint) are set up")
         if self.incompressibility not in ("al", "penalty"):
             raise SlabError(f"incompressibility must be 'al' or 'penalty' (got {self.incompressibility!r})")
         if not self.kappa > 0:
@@ -169,6 +175,11 @@ class SlabProblem:
     def _setup(self, director: Any) -> None:
         o, msh = self.opts, self.msh
         self.V = compat.function_space(msh, "Lagrange", o.degree, (3,))
+        # multiplier DG0. P2: the constraint at the centroid (1-point rule; linearised = the cell mean of the P1
+        # divergence, the P2–P0 pair). P3: J − 1 is (linearised) P2 per cell; J = 1 at the centroid (or at the
+        # vertices) leaves modes negative at every other point and the energy (decreasing under compression) is
+        # unbounded below — measured, docs/solver3d.md. P3 therefore constrains the cell *mean* of J (energy
+        # rule) with the penalty ½κ(J − 1)² at the energy's quadrature points (bounded below; κ-dependent).
         self.Q = compat.function_space(msh, "DG", 0)
         self.u = dolfinx.fem.Function(self.V, name="displacement")
         self.lam = dolfinx.fem.Function(self.Q, name="multiplier")
@@ -189,12 +200,13 @@ class SlabProblem:
         self.W = W
         dxq = ufl.dx(domain=msh, metadata={"quadrature_degree": o.quadrature})
         dx1 = ufl.dx(domain=msh, metadata={"quadrature_degree": 1})  # centroid = DG0 point
+        dxc = dx1 if o.degree == 2 else dxq  # the constraint rule (P3: the energy's, see above)
         self.dxq, self.dx1 = dxq, dx1
         self.energy_form = W * self.h * dxq
         if o.incompressibility == "al":
-            cons = slabforms.al_terms(J, self.lam, self.kappa) * self.h * dx1
+            cons = slabforms.al_terms(J, self.lam, self.kappa) * self.h * dxc
         else:
-            cons = slabforms.penalty_term(J, self.kappa) * self.h * dx1
+            cons = slabforms.penalty_term(J, self.kappa) * self.h * dxc
         self.total_form = self.energy_form + cons
         # separate kernels: FFCx miscompiles a cell integral mixing the 1-point rule with another
         self.energy_parts = [self.energy_form, cons]
@@ -203,6 +215,11 @@ class SlabProblem:
         # the Newton tolerance follow the *current* h (``vol``, ``_sync_h``): h changes in continuations
         self.area = assemble_scalar(compat.form(dolfinx.fem.Constant(msh, np.float64(0.5)) * dx1), self.comm)
         self._J_expr = compat.expression(J, self.Q)
+        if o.degree > 2:  # cell means of J by the energy rule (the P3 constraint quantity)
+            qv = ufl.TestFunction(self.Q)
+            self._Jmean = compat.form(J * qv * dxq)
+            self._cellvol = dolfinx.fem.petsc.assemble_vector(compat.form(qv * dxq))
+            self._cellvol.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self._Jsq = compat.form((J - 1) ** 2 * self.h * dxq)
         self.bcs, self.support_points = self._point_supports()
         opts = NewtonOptions(prefix=o.prefix, verbose=o.verbose, max_it=o.newton_max_it,
@@ -243,11 +260,24 @@ class SlabProblem:
             raise SlabError(f"the director must be planar (m·e3 = 0); max |m3| = {out:.3e}")
 
     # ------------------------------------------------------------------ supports
+    def _support_level(self) -> float:
+        """ζ of the node level nearest the mid-surface (smallest ζ ≥ 0 among the nodes; global).
+
+        0 whenever nodes lie on ζ = 0 (P2, or any even number of layers); 1/3 for P3 with 1 layer.
+        All three support points are taken on this one level, so their reference differences are
+        in-plane, as :meth:`_rigid_normalise` requires.
+        """
+        z = self.V.tabulate_dof_coordinates()[: self.V.dofmap.index_map.size_local, 2]
+        z = z[z >= -1e-12]
+        zs = self.comm.allreduce(float(np.abs(z).min()) if len(z) else np.inf, op=MPI.MIN)
+        return 0.0 if zs < 1e-12 else zs
+
     def _nearest_dof_point(self, target: np.ndarray) -> np.ndarray:
-        """Coordinates of the P-degree node nearest to ``target`` (global, identical on all ranks)."""
+        """Coordinates of the node nearest to ``target`` among the nodes on its ζ level (global, identical on all ranks)."""
         X = self.V.tabulate_dof_coordinates()
         n = self.V.dofmap.index_map.size_local
         X = X[:n]
+        X = X[np.abs(X[:, 2] - target[2]) < 1e-10]
         if len(X):
             d = np.linalg.norm(X - target, axis=1)
             i = int(np.argmin(d))
@@ -269,9 +299,13 @@ class SlabProblem:
             lo = hi = cen = None
         lo, hi, cen = self.comm.bcast((lo, hi, cen), root=0)
         ext = hi - lo
-        P1 = self._nearest_dof_point(np.array([cen[0], cen[1], 0.0]))
-        P2 = self._nearest_dof_point(np.array([P1[0] + o.support_offset * ext[0], P1[1], 0.0]))
-        P3 = self._nearest_dof_point(np.array([P1[0], P1[1] + o.support_offset * ext[1], 0.0]))
+        # one node level for all three points: ζ = 0 if nodes lie there, else the level nearest it (P3, 1 layer:
+        # ζ = 1/3). Before, P3 with 1 layer took nodes at ζ = ±1/3 of mixed sign and the rigid normalisation
+        # of the start then missed the supports by O(1) (the Newton's bc spike broke the solve).
+        zs = self._support_level()
+        P1 = self._nearest_dof_point(np.array([cen[0], cen[1], zs]))
+        P2 = self._nearest_dof_point(np.array([P1[0] + o.support_offset * ext[0], P1[1], zs]))
+        P3 = self._nearest_dof_point(np.array([P1[0], P1[1] + o.support_offset * ext[1], zs]))
         a, b = P2[:2] - P1[:2], P3[:2] - P1[:2]
         if abs(a[0] * b[1] - a[1] * b[0]) < 1e-6 * np.dot(ext, ext) or abs(a[0]) < 1e-9:
             raise SlabError("the 3-2-1 support points are collinear; use another support_offset")
@@ -411,7 +445,8 @@ class SlabProblem:
         """Move the current deformation rigidly so that it satisfies the 3-2-1 support exactly."""
         P = self.support_points
         vals = self.eval(self.u, P)
-        f = P + vals
+        h = float(self.h.value)
+        f = P * np.array([1, 1, h]) + vals  # deformed positions (physical; P is on the scaled mesh)
         p1 = f[0]
         v2, v3 = f[1] - p1, f[2] - p1
         g1 = v2 / np.linalg.norm(v2)
@@ -428,7 +463,6 @@ class SlabProblem:
             a2 = -a2
         a3 = np.cross(a1, a2)
         Rm = np.column_stack([a1, a2, a3]) @ np.column_stack([g1, g2, g3]).T
-        h = float(self.h.value)
         P0 = P[0]
         # u_new(X) = Rm (X + u(X) − p1) + P0 − X, applied dof-wise (u's dof coordinates are its nodes)
         Xd = self.V.tabulate_dof_coordinates().copy()
@@ -460,8 +494,16 @@ class SlabProblem:
         return assemble_scalar(self.E, self.comm)
 
     def centroid_J(self) -> np.ndarray:
-        """J at the cell centroids (local DG0 array) — the quantity the AL drives to 1."""
-        self.Jc.interpolate(self._J_expr)
+        """The constraint quantity per cell (local DG0 array) that the AL drives to 1: J at the centroid (P2),
+        the cell mean of J by the energy rule (P3)."""
+        if self.opts.degree == 2:
+            self.Jc.interpolate(self._J_expr)
+        else:
+            b = dolfinx.fem.petsc.assemble_vector(self._Jmean)
+            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            n = self.Q.dofmap.index_map.size_local
+            self.Jc.x.array[:n] = b.array[:n] / self._cellvol.array[:n]
+            b.destroy()
         self.Jc.x.scatter_forward()
         return self.Jc.x.array
 

@@ -39,9 +39,13 @@ def free_body_stretches(s0: float, s: float, theta: float):
 
 
 @pytest.mark.mpi
-def test_patch_uniform_director_free_slab():
+@pytest.mark.parametrize("degree,layers,q", [(2, 2, 2), (3, 1, 4)])
+def test_patch_uniform_director_free_slab(degree, layers, q):
+    """(3, 1, 4): P3 with 1 layer has no node on ζ = 0 — before the support fix its start missed the
+    3-2-1 supports by O(1) and the Newton failed on the bc spike (see test_supports_..._p3_one_layer)."""
     s0, s, theta, h = 0.5, 1.0, 0.3, 0.1
-    prob = SlabProblem(_slab(), theta, SlabOptions(s0=s0, s=s, h=h, verbose=False, prefix="patch_"))
+    prob = SlabProblem(_slab(layers=layers), theta, SlabOptions(s0=s0, s=s, h=h, degree=degree, quadrature=q,
+                                                                verbose=False, prefix=f"patch{degree}{layers}_"))
     prob.start_flat()  # reference + the seeded dome perturbation: the solver must remove it
     steps = prob.continuation_s(s, step=0.25)
     assert steps[-1].stable and steps[-1].negative_eigenvalues == 0
@@ -142,3 +146,25 @@ def test_graded_levels_refine_toward_both_ends_symmetrically():
     assert abs(lv[len(lv) // 2] - 1.5) < 1e-12
     assert 0.02 < d[0] < 0.03 and d[0] < d[1] < d[2] and abs(d.max() - 0.1) < 0.01
     assert len(meshes.graded_levels(3.0, 0.1, 0.2, 0.3)) - 1 == 30  # edge >= size: uniform
+
+
+@pytest.mark.mpi
+def test_supports_on_one_node_level_and_start_satisfies_them_p3_one_layer():
+    """P3 with 1 layer: the nodes nearest the mid-surface are at ζ = ±1/3. The three support points
+    must share one level (ζ = 1/3, the smallest ζ ≥ 0) and every start must satisfy the 3-2-1 support
+    exactly (the rigid normalisation works in physical coordinates X = (x, y, hζ)). Before the fix the
+    points sat at ζ = ∓1/3 of mixed sign and the constrained components of the sphere start were
+    ≈ 0.3 (Newton then imposed u = 0 there: an O(1) spike in a slab of thickness 0.02)."""
+    from solver.slab3d import ribbon_problem
+
+    for degree, layers, zs in ((3, 1, 1.0 / 3.0), (2, 1, 0.0), (3, 2, 0.0)):
+        prob = ribbon_problem(2.0, 0.25, layers, SlabOptions(h=0.01, degree=degree, quadrature=4, verbose=False,
+                                                             prefix=f"sup{degree}{layers}_"))
+        P = prob.support_points
+        assert np.allclose(P[:, 2], zs, atol=1e-12), P
+        for start in ("sphere", "flat"):
+            prob.start_sphere() if start == "sphere" else prob.start_flat()
+            U = prob.eval(prob.u, P)
+            fixed = np.array([U[0, 0], U[0, 1], U[0, 2], U[1, 1], U[1, 2], U[2, 2]])
+            assert np.abs(fixed).max() < 1e-12, (degree, layers, start, fixed)
+        prob.destroy()
