@@ -53,7 +53,7 @@ SUITES = {
 }
 SUITES["gmsh3d"] = [{"mesh": "gmsh", "size": 0.1}, {"mesh": "gmsh-graded", "size": 0.1, "edge": 0.035},
                     {"mesh": "gmsh", "size": 0.07}]
-SUITES["p3"] = [{"degree": 3, "q": 4, "size": sz, "start": "lift2d", "size2d": 0.07} for sz in (0.2, 0.14, 0.1)]
+SUITES["p3"] = [{"degree": 3, "q": 4, "size": sz, "start": "lift2d", "size2d": 0.07} for sz in (0.2, 0.14, 0.1, 0.07)]
 SUITES["starts"] = [{"start": st} for st in ("sphere", "lift2d", "flat")]
 SUITES["study"] = SUITES["graded3d"] + SUITES["uniform2d"] + SUITES["graded2d"] + SUITES["uniform3d"]
 
