@@ -96,6 +96,15 @@ def cylinder_runs_lifted():
     return {n: clamped_cylinder(n, degree=2, curvature="lifted", prefix="cyl2d_lift_") for n in (4, 8, 16)}
 
 
+def _assert_rates(runs: dict, ns=(8, 16)) -> None:
+    """Fitted slopes of the broken-H2 and H1 errors over ``ns`` within [rate − 0.15, rate + 0.5]
+    of the P2 theory (k − 1 = 1 and k = 2; the theory is a lower bound on the observed rate)."""
+    for key, rate in (("H2", 1.0), ("H1", 2.0)):
+        errs = np.array([runs[n][key] for n in ns])
+        slope = np.polyfit(np.log(1.0 / np.array(ns)), np.log(errs), 1)[0]
+        assert rate - 0.15 < slope < rate + 0.5, (key, slope, errs)
+
+
 @pytest.mark.convergence
 def test_lifted_hessian_converges_at_theoretical_rate(cylinder_runs_lifted, cylinder_runs):
     """P2 with the lifted (DG0) Hessian, the default: a true minimisation, so one Newton solve per
@@ -105,19 +114,17 @@ def test_lifted_hessian_converges_at_theoretical_rate(cylinder_runs_lifted, cyli
     the errors agree with the (differently discretised) lagged C0-IP to within 5 %, because both
     are consistent discretisations of the same exact solution."""
     r = cylinder_runs_lifted
-    ns = np.array([8, 16])
-    for key, rate in (("H2", 1.0), ("H1", 2.0)):
-        errs = np.array([r[n][key] for n in ns])
-        slope = np.polyfit(np.log(1.0 / ns), np.log(errs), 1)[0]
-        assert rate - 0.15 < slope < rate + 0.5, (key, slope, errs)
-        for n in ns:
+    _assert_rates(r)
+    for key in ("H2", "H1"):
+        for n in (8, 16):
             assert abs(r[n][key] / cylinder_runs[n][key] - 1) < 0.05, (key, n, r[n][key], cylinder_runs[n][key])
     e = [abs(r[n]["energy_error_rel"]) for n in (4, 8, 16)]
     assert e[2] < 1e-8 and e[1] / e[2] > 4 and e[0] / e[1] > 4, e
     for n in (4, 8, 16):
         assert r[n]["stable"] is True
         assert r[n]["constraint"]["projected_max"] <= 1e-9
-        # no lagged outer loop: the Newton needs few iterations from the interpolant (measured 20-22)
+        # no lagged outer loop: few Newton iterations from the interpolant (measured 32-37 in all,
+        # over the 11-13 loops of the adaptive AL)
         assert r[n]["newton_iterations"] < 60, r[n]["newton_iterations"]
 
 
@@ -130,12 +137,7 @@ def test_c0ip_converges_at_theoretical_rate(cylinder_runs):
     (the first is pre-asymptotic); slope within [rate − 0.15, rate + 0.5].
     """
     r = cylinder_runs
-    ns = np.array([8, 16])
-    for key, rate in (("H2", 1.0), ("H1", 2.0)):
-        errs = np.array([r[n][key] for n in ns])
-        slope = np.polyfit(np.log(1.0 / ns), np.log(errs), 1)[0]
-        # the theory is a lower bound on the rate (measured 1.05 and 2.22 at this pair)
-        assert rate - 0.15 < slope < rate + 0.5, (key, slope, errs)
+    _assert_rates(r)  # measured slopes 1.05 and 2.22 at this pair
     # energy: exact 0.22525 (h f1 + h^3 f3 over 1.5 x 0.5); error at least O(mesh^2)
     e = [abs(r[n]["energy_error_rel"]) for n in (4, 8, 16)]
     assert e[2] < 1e-8 and e[1] / e[2] > 4 and e[0] / e[1] > 4, e
