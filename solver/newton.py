@@ -225,18 +225,9 @@ class InertiaNewton:
 
     def _assemble_blocks(self) -> None:
         """E_uu (into self.Auu, with bcs), E_uz (bc rows zeroed) and E_zz at the current (u, z)."""
-        for mat, parts, bcs in ((self.Auu, self.J_parts, self.bcs), (self.Auz, self.Juz_parts, self.bcs),
-                                (self.Azz, self.Jzz_parts, [])):
-            mat.zeroEntries()
-            last = len(parts) - 1
-            for k, j in enumerate(parts):
-                if mat is self.Auu:
-                    dolfinx.fem.petsc.assemble_matrix(mat, j, bcs=bcs, diagonal=1.0 if k == last else 0.0)
-                else:
-                    dolfinx.fem.petsc.assemble_matrix(mat, j, bcs=bcs)
-                if k < last:
-                    mat.assemble(PETSc.Mat.AssemblyType.FLUSH)
-            mat.assemble()
+        _assemble_parts(self.Auu, self.J_parts, self.bcs, diagonal=1.0)
+        _assemble_parts(self.Auz, self.Juz_parts, self.bcs)
+        _assemble_parts(self.Azz, self.Jzz_parts, [])
 
     # ------------------------------------------------------------------ assembly
     def energy(self) -> float:
@@ -267,14 +258,7 @@ class InertiaNewton:
         if self.aux is not None:
             self._aux_hessian()
             return
-        self.A.zeroEntries()
-        last = len(self.J_parts) - 1
-        for k, j in enumerate(self.J_parts):  # same spaces: same sparsity
-            # bc diagonal 1 from the last part only: right whether dolfinx inserts or adds it
-            dolfinx.fem.petsc.assemble_matrix(self.A, j, bcs=self.bcs, diagonal=1.0 if k == last else 0.0)
-            if k < last:
-                self.A.assemble(PETSc.Mat.AssemblyType.FLUSH)
-        self.A.assemble()
+        _assemble_parts(self.A, self.J_parts, self.bcs, diagonal=1.0)
 
     def _aux_hessian(self) -> None:
         """∇²e = E_uu + E_uz P + (E_uz P)ᵀ + Pᵀ E_zz P (products reuse their sparsity)."""
@@ -535,6 +519,24 @@ class InertiaNewton:
         extra = (self.Auu, self.Auz, self.Azz, self.C, self.Ct, self.PtAP, self.bz) if self.aux is not None else ()
         for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old) + extra:
             obj.destroy()
+
+
+def _assemble_parts(mat: PETSc.Mat, parts: Sequence, bcs: list, diagonal: float | None = None) -> None:
+    """Zero ``mat`` and assemble the sum of the bilinear forms ``parts`` (same spaces: same sparsity).
+
+    ``diagonal``: the value put on the bc rows of a square operator, from the last part only
+    (right whether dolfinx inserts or adds it); None for a rectangular block (bc rows just zeroed).
+    """
+    mat.zeroEntries()
+    last = len(parts) - 1
+    for k, j in enumerate(parts):
+        if diagonal is None:
+            dolfinx.fem.petsc.assemble_matrix(mat, j, bcs=bcs)
+        else:
+            dolfinx.fem.petsc.assemble_matrix(mat, j, bcs=bcs, diagonal=diagonal if k == last else 0.0)
+        if k < last:
+            mat.assemble(PETSc.Mat.AssemblyType.FLUSH)
+    mat.assemble()
 
 
 def _degree(V) -> int:
