@@ -308,7 +308,8 @@ def solve_2d_point(folder: Path, model: str, h: float, nx: int, ny: int, cfg: St
     try:
         res = P.solve(f"{model} h={h:g}")
     except Exception as e:  # noqa: BLE001
-        if "outer loop did not converge" in str(e) and P.bending:
+        if "outer loop did not converge" in str(e) and P.bending and P.curvature == "c0ip":
+            # only the lagged C0-IP has a moment lag to relax (the lifted Hessian has none)
             print0(f"[thickness] {model} h = {h:g}: {e} -> retrying with a damped moment lag", comm=comm)
             damped = True
             try:
