@@ -1,0 +1,179 @@
+"""The 3D slab with an area-preserving mid-surface against the paper's 2D model, as h shrinks.
+
+Scene: the ribbon segment [0, 1]×[0, 1] of the h-study (s₀ = 1/2 → s = 1, director m(y)); for each
+point (one process per configuration, ``--run``):
+
+1. the paper's 2D model (``Sheet2D`` "blended", P2, lifted Hessian, adaptive AL) on nx2d × nx2d
+   cells from its analytic sphere zone (``solver.slab3d_area.sheet2d_paper_ribbon``);
+2. the 3D slab with det F = 1 and det C_mid = 1 (``solver.slab3d_area.AreaSlabProblem``, 2 layers,
+   P3, q = 4 unless given), started from the lifted 2D solution, solved by AL; certified (inertia at
+   κ and 10κ);
+3. comparisons: energy per area (total and in the core window [0.2, 0.8]² — at ≥ 10h from the free
+   edges, i.e. outside the 3D edge layer of width ~h), the 2D bending part h³∫f₃, the radius of the
+   best sphere through the mid-surface vertices, the rms distance 3D–2D mid-surface after rigid
+   alignment (3D vertices, 2D evaluated there), constraint residuals; the committed 2D free-thickness
+   and paper points of the h-study (``benchmarks/results/thickness/points``) for reference.
+
+A JSON line per run is appended to ``benchmarks/results/slab3d_area/points.jsonl``; ``--report``
+writes ``report.md`` (tables).
+
+    .venv/bookworm/bin/python benchmarks/bench_slab3d_area.py --run h=0.01 size=0.1
+    .venv/bookworm/bin/python benchmarks/bench_slab3d_area.py --report
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+OUT = Path(os.environ.get("NEMABLEND_AREA_BENCH", ROOT / "benchmarks" / "results" / "slab3d_area"))
+DEFAULTS = {"h": 0.01, "size": 0.1, "layers": 2, "degree": 3, "q": 4, "qm": 0, "kappa": 1000.0,
+            "kappa_mid": 1000.0, "nx2d": 20, "L": 1.0, "tag": ""}
+WINDOW = (0.2, 0.8, 0.2, 0.8)
+F1_PAPER, F1_FREE = 5.464101615137754, 5.451361778496420
+
+
+def committed(model: str, h: float) -> dict | None:
+    """The h-study's committed 2D point (model "2d-blended" or "2d-blended-free") at h, if any."""
+    p = ROOT / "benchmarks" / "results" / "thickness" / "points" / f"{model}_h{h:g}" / "summary.json"
+    if not p.exists():
+        return None
+    d = json.loads(p.read_text())
+    return {"per_area": d["energy"]["per_area"], "bending": d["energy"]["bending"],
+            "R": d["midsurface"].get("sphere_radius"), "cells": [d["scene"]["nx"], d["scene"]["ny"]]}
+
+
+def run(cfg: dict) -> dict:
+    from mpi4py import MPI
+
+    from solver import diagnostics
+    from solver.slab3d import eval_on_other_mesh
+    from solver.slab3d_area import (AreaSlabOptions, area_ribbon_problem, sheet2d_paper_ribbon,
+                                    sheet_window_energy, slab_window_energy)
+    from solver.sheet2d import shape_diagnostics
+
+    comm = MPI.COMM_WORLD
+    h, L = cfg["h"], cfg["L"]
+    t0 = time.perf_counter()
+    P2, rec2 = sheet2d_paper_ribbon(L, h, 0.5, 1.0, int(cfg["nx2d"]), int(cfg["nx2d"]), comm=comm)
+    sh2 = shape_diagnostics(P2)
+    rec2["R"] = sh2["midsurface"]["sphere_radius"]
+    rec2["window"] = sheet_window_energy(P2, WINDOW)
+    t2d = time.perf_counter() - t0
+    opts = AreaSlabOptions(h=h, degree=int(cfg["degree"]), quadrature=int(cfg["q"]), kappa=cfg["kappa"],
+                           kappa_mid=cfg["kappa_mid"], mid_quadrature=int(cfg["qm"]) or None, verbose=True,
+                           prefix="area3d_")
+    t1 = time.perf_counter()
+    prob = area_ribbon_problem(L, cfg["size"], int(cfg["layers"]), opts, comm=comm)
+    t_setup = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    lift = prob.start_from_sheet(P2.y)
+    res = prob.solve_step("area3d")
+    t_solve = time.perf_counter() - t1
+    neg10, null10 = prob.inertia(10.0)
+    d, ref, deff = prob.diagnostics(samples=np.array([[0.5, 0.5], [0.5, 0.25], [0.5, 0.75]]))
+    ew, aw = slab_window_energy(prob, WINDOW)
+    # distance 3D – 2D after rigid alignment (3D mid-surface vertices; the 2D surface evaluated there)
+    Y2 = eval_on_other_mesh(P2.y, np.column_stack([ref, np.zeros(len(ref))]), comm)
+    al = diagnostics.rigid_align(deff, Y2)
+    A = prob.area
+    E3 = d["energy"]["total"]
+    e2 = rec2["energies"]
+    out = {**cfg, "dofs": d["dofs"], "newton_iterations": res.iterations, "al_outer": prob.al_iterations,
+           "stable": bool(res.stable), "negative_eigenvalues": res.negative_eigenvalues,
+           "negative_eigenvalues_10kappa": neg10, "null_10kappa": null10,
+           "wall_2d": t2d, "wall_setup_3d": t_setup, "wall_solve_3d": t_solve, "lift": lift,
+           "E3d": E3, "E3d_per_area": E3 / A, "area": A,
+           "E2d_paper_per_area": e2["total"] / A, "E2d_paper_bending_per_area": e2["bending"] / A,
+           "E2d_paper_stretching_per_area": e2["stretching"] / A, "rec2d": rec2,
+           "window_3d": [ew, aw], "window_2d": rec2["window"],
+           "R3d": d["midsurface"]["sphere_radius"], "R2d_paper": rec2["R"],
+           "sphere_rms_3d": d["midsurface"]["sphere_rms"],
+           "dist_3d_2d_rms": al["rms"], "dist_3d_2d_max": al["max"],
+           "det_F": d["det_F"], "constraint_residual": d["constraint_residual"],
+           "mid_constraint": d["mid_constraint"], "support_reaction_max": d["support_reaction_max"],
+           "thickness_profiles": [{k: p[k] for k in ("x", "y", "thickness_stretch", "phi_prime0")}
+                                  for p in d["thickness_profiles"]],
+           "committed_paper": committed("2d-blended", h), "committed_free": committed("2d-blended-free", h),
+           "al_history": prob.history}
+    P2.destroy()
+    prob.destroy()
+    return out
+
+
+def parse(items: list[str]) -> dict:
+    cfg = dict(DEFAULTS)
+    for it in items:
+        k, v = it.split("=", 1)
+        if k not in cfg:
+            raise SystemExit(f"unknown key {k!r} (keys: {sorted(cfg)})")
+        cfg[k] = type(DEFAULTS[k])(v) if not isinstance(DEFAULTS[k], str) else v
+    return cfg
+
+
+def fmt(x, p=4):
+    return "–" if x is None else (f"{x:.{p}g}" if isinstance(x, float) else str(x))
+
+
+def report() -> str:
+    rows = [json.loads(l) for l in (OUT / "points.jsonl").read_text().splitlines() if l.strip()]
+    lines = ["# 3D area-preserving slab vs the paper's 2D model (segment L = 1, s0 = 1/2, s = 1)", "",
+             "ΔE = E/A(3D area-preserving) − E/A(2D paper model, same run); B = h³∫f₃/A (2D bending part); "
+             "core = the window [0.2, 0.8]²; free = committed 2D free-thickness point of the h-study.", "",
+             "| h | size | qm | κ_mid | dofs u | its (AL) | wall 3D s | E/A 3D | E/A 2D paper | ΔE | ΔE/B | ΔE/h² | core ΔE | core ΔE/B | "
+             "E3D − free − hΔf₁ | R 3D | R 2D | dist rms | max mean|g| | max|J−1| | area ratio | stable (10κ) |",
+             "|" + "---|" * 22]
+    for r in sorted(rows, key=lambda r: (-r["h"], -r["size"], r["qm"], r["kappa_mid"])):
+        h = r["h"]
+        dE = r["E3d_per_area"] - r["E2d_paper_per_area"]
+        B = r["E2d_paper_bending_per_area"]
+        ew, aw = r["window_3d"]
+        e2w, a2w = r["window_2d"]
+        # the 2D bending part inside the window is not stored separately; use the total-area ratio for the scale
+        cdE = ew / aw - e2w / a2w
+        fr = r.get("committed_free")
+        dfree = (r["E3d_per_area"] - fr["per_area"] - h * (F1_PAPER - F1_FREE)) if fr else None
+        lines.append(" | ".join(["", fmt(h), fmt(r["size"], 3), str(r["qm"] or r["q"]), fmt(r["kappa_mid"]),
+                                 str(r["dofs"]["u"]), f"{r['newton_iterations']} ({r['al_outer']})",
+                                 fmt(r["wall_solve_3d"], 3), f"{r['E3d_per_area']:.10f}",
+                                 f"{r['E2d_paper_per_area']:.10f}", f"{dE:.3e}", fmt(dE / B if B > 1e-15 else None, 3),
+                                 fmt(dE / h ** 2, 3), f"{cdE:.3e}", fmt(cdE / B if B > 1e-15 else None, 3),
+                                 fmt(dfree, 3), fmt(r["R3d"]), fmt(r["R2d_paper"]), fmt(r["dist_3d_2d_rms"], 3),
+                                 f"{r['mid_constraint']['facet_mean_max']:.1e}",
+                                 f"{r['constraint_residual']['centroid_max']:.1e}",
+                                 f"{r['mid_constraint']['area_ratio']:.8f}",
+                                 f"{r['stable']} ({r['negative_eigenvalues_10kappa']})", ""]).strip())
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", nargs="*", help="key=value overrides of " + json.dumps(DEFAULTS))
+    ap.add_argument("--report", action="store_true")
+    a = ap.parse_args()
+    if a.run is not None:
+        from mpi4py import MPI
+
+        cfg = parse(a.run)
+        out = run(cfg)
+        if MPI.COMM_WORLD.rank == 0:
+            OUT.mkdir(parents=True, exist_ok=True)
+            with open(OUT / "points.jsonl", "a") as f:
+                f.write(json.dumps(out, default=float) + "\n")
+            print(json.dumps({k: out[k] for k in ("h", "size", "E3d_per_area", "E2d_paper_per_area", "R3d",
+                                                   "R2d_paper", "dist_3d_2d_rms", "newton_iterations")}))
+    if a.report:
+        txt = report()
+        (OUT / "report.md").write_text(txt)
+        print(txt)
+
+
+if __name__ == "__main__":
+    main()
