@@ -64,48 +64,79 @@ def _prefix(tag: str) -> str:
 # ====================================================================== configuration
 @dataclasses.dataclass
 class StudyConfig:
-    """What the study solves. Mesh sizes follow the thickness: size = size_factor·√(h R_free).
+    """What the study solves. Mesh sizes follow the thickness: size = factor·√(h R_free).
+
+    The 3D discretisation is explicit here and passed to ``SlabOptions`` field by field (the
+    study does not depend on SlabOptions' defaults). Default: P3 tetrahedra, quadrature 4, cell-mean
+    AL with the pointwise penalty (κ), lift2d start — P2 locks in bending (docs/solver3d.md, "Mesh
+    study"); the P2 path of the first study is :data:`P2_LEGACY`.
 
     Attributes:
         hs: half-thicknesses (units of the ribbon width).
         length: segment length L (``None``: the full ribbon ℓ).
         s0, s: actuation.
-        size_factor: in-plane size of the 3D mesh relative to √(hR) (feasibility: ≤ 1/2 avoids locking).
+        degree3d: Lagrange degree of the 3D displacement (2: centroid AL, 3: cell-mean AL + pointwise penalty).
+        quadrature3d: quadrature degree of the 3D energy density (P2: 2, P3: 4).
+        start3d: 3D start, ``"lift2d"`` (the 2D free-thickness model solved on S at h and lifted;
+            its in-plane size is the study's 2D size) or ``"sphere"`` (the analytic zone).
+        size_factor: 3D in-plane size relative to √(hR_free) (P3: 0.7, P2: 0.5).
         size_max, size_min: clamps of the 3D size.
         size_fixed: one 3D size for every h (overrides the rule; CI runs).
-        layers: P2 element layers through the thickness of the curved solves.
-        size2d_ratio: 2D size / 3D size (2D is cheap: finer).
+        layers: element layers through the thickness of the curved solves.
+        size2d_factor, size2d_max, size2d_min: 2D in-plane size rule (P2 triangles, independent of the
+            3D rule; the default is the first study's 0.7·min(0.125, 0.5√(hR)), so its 2D points are reused).
+        size2d_fixed: one 2D size for every h (overrides the rule).
         models: which of :data:`ALL_MODELS` to solve.
-        refine: also solve the smallest h on refined meshes (3D in-plane size ×refine_factor; 3D with
-            layers + 1 on the coarse in-plane mesh; 2D with twice the cells in each direction).
+        refine: also solve the h in ``refine_hs`` on refined meshes (3D in-plane size ×refine_factor;
+            3D with layers + 1 on the coarse in-plane mesh; 2D free with 1.5× the cells per direction).
+        refine_hs: where to refine (``None``: the smallest h only).
+        refine_kappa_factor: also solve the refined h's 3D point with κ × this factor (same mesh;
+            ``None``: no). For P3 the pointwise penalty ½κ(J − 1)² is part of the discrete model.
         critical: bisect the critical thickness of the flat state (3D and 2D blended models).
         crit_bracket: (h where flat is unstable, h where it is stable), initial bisection bracket.
         crit_rtol: relative width of the final bracket.
         crit_size, crit_layers: 3D mesh of the flat-state bisection (2 layers: exact mirror symmetry).
+        crit_size2d: 2D mesh size of the 2D bisections.
+        crit_size2d_fine: also bisect the 2D models on this size (mesh dependence of h_c; ``None``: no).
+        crit_check_size: certify the 3D flat state at both ends of the 3D bracket on this finer size
+            (``None``: no).
         samples_y: y of the through-thickness sample points (at x = L/2).
-        kappa: AL parameter of the 3D slab.
+        kappa: AL parameter of the 3D slab (P3: also the pointwise penalty ½κ(J − 1)²).
+        al_tol3d: max |J − 1| of the 3D constraint quantity (centroid value P2, cell mean P3).
     """
 
     hs: Sequence[float] = (0.03, 0.02, 0.014, 0.01, 0.007, 0.005, 0.0035)
     length: float | None = 1.0
     s0: float = 0.5
     s: float = 1.0
-    size_factor: float = 0.5
+    degree3d: int = 3
+    quadrature3d: int = 4
+    start3d: str = "lift2d"
+    size_factor: float = 0.7
     size_max: float = 0.125
     size_min: float = 0.02
     size_fixed: float | None = None
     layers: int = 1
-    size2d_ratio: float = 0.7
+    size2d_factor: float = 0.35
+    size2d_max: float = 0.0875
+    size2d_min: float = 0.014
+    size2d_fixed: float | None = None
     models: Sequence[str] = ALL_MODELS
     refine: bool = True
     refine_factor: float = 0.7
+    refine_hs: Sequence[float] | None = (0.01, 0.0035)
+    refine_kappa_factor: float | None = 10.0
     critical: bool = True
     crit_bracket: tuple = (0.003, 0.03)
     crit_rtol: float = 0.05
     crit_size: float = 0.1
     crit_layers: int = 2
+    crit_size2d: float = 0.07
+    crit_size2d_fine: float | None = 0.035
+    crit_check_size: float | None = 0.07
     samples_y: Sequence[float] = (0.25, 0.5, 0.75)
     kappa: float = 1000.0
+    al_tol3d: float = 1e-10
 
     def validate(self) -> None:
         if not self.hs or any(not (h > 0) for h in self.hs):
@@ -117,25 +148,61 @@ class StudyConfig:
             raise ValueError(f"length must be positive, got {self.length}")
         if self.layers < 1 or self.crit_layers < 2 or self.crit_layers % 2:
             raise ValueError("layers >= 1; crit_layers even >= 2 (the flat state needs the mirror-symmetric mesh)")
+        if self.degree3d not in (2, 3):
+            raise ValueError(f"degree3d must be 2 or 3, got {self.degree3d}")
+        if self.start3d not in ("sphere", "lift2d"):
+            raise ValueError(f"start3d must be 'sphere' or 'lift2d', got {self.start3d!r}")
+        if self.refine_hs is not None and any(h not in self.hs for h in self.refine_hs):
+            raise ValueError(f"refine_hs {list(self.refine_hs)} must be among hs {list(self.hs)}")
 
     @property
     def L(self) -> float:
         return SphereRibbon(self.s0, self.s).ell if self.length is None else float(self.length)
 
+    @staticmethod
+    def _R_free(s0: float, s: float) -> float:
+        return SphereRibbon(s0, s, model=FREE_THICKNESS).R
+
     def size3d(self, h: float) -> float:
+        """3D in-plane size at h: size_factor·√(h R_free), clamped (or size_fixed)."""
         if self.size_fixed is not None:
             return float(self.size_fixed)
-        R = SphereRibbon(self.s0, self.s, model=FREE_THICKNESS).R
+        R = self._R_free(self.s0, self.s)
         return float(min(self.size_max, max(self.size_min, self.size_factor * math.sqrt(h * R))))
 
-    def cells2d(self, size3d: float, length: float | None = None) -> tuple[int, int]:
-        """(nx, ny) of the 2D mesh: size2d_ratio·size3d, nx even (the 3-2-1 support needs x = L/2)."""
+    def size2d(self, h: float) -> float:
+        """2D in-plane size at h: size2d_factor·√(h R_free), clamped (or size2d_fixed)."""
+        if self.size2d_fixed is not None:
+            return float(self.size2d_fixed)
+        R = self._R_free(self.s0, self.s)
+        return float(min(self.size2d_max, max(self.size2d_min, self.size2d_factor * math.sqrt(h * R))))
+
+    def refinement_hs(self) -> list[float]:
+        """The thicknesses refined (``refine_hs``, default the smallest h)."""
+        if not self.refine:
+            return []
+        return sorted(self.refine_hs if self.refine_hs is not None else [min(self.hs)], reverse=True)
+
+    def slab_options(self, h: float, prefix: str, perturbation: float | None = None):
+        """``SlabOptions`` of a 3D solve at h, every discretisation field set explicitly."""
+        from solver.slab3d import SlabOptions
+
+        return SlabOptions(s0=self.s0, s=self.s, h=h, degree=self.degree3d, quadrature=self.quadrature3d,
+                           incompressibility="al", kappa=self.kappa, al_tol=self.al_tol3d, al_max_outer=40,
+                           perturbation=1e-2 if perturbation is None else perturbation, seed=1,
+                           support_offset=0.25, newton_max_it=300, newton_atol=1e-10, verbose=False, prefix=prefix)
+
+    def cells2d(self, size2d: float, length: float | None = None) -> tuple[int, int]:
+        """(nx, ny) of the 2D mesh of in-plane size ``size2d``, nx even (the 3-2-1 support needs x = L/2)."""
         L = self.L if length is None else length
-        s2 = self.size2d_ratio * size3d
-        nx = max(2, int(math.ceil(L / s2)))
+        nx = max(2, int(math.ceil(L / size2d)))
         nx += nx % 2
-        ny = max(2, int(math.ceil(1.0 / s2)))
+        ny = max(2, int(math.ceil(1.0 / size2d)))
         return nx, ny
+
+
+#: the 3D discretisation of the first (P2) study, benchmarks/results/thickness/ (locks in bending at small h)
+P2_LEGACY = dict(degree3d=2, quadrature3d=2, start3d="sphere", size_factor=0.5, refine_hs=None, refine_kappa_factor=None)
 
 
 def point_key(model: str, h: float, tag: str = "") -> str:
@@ -156,17 +223,25 @@ def _area_stretch_at(prob, xy: np.ndarray, eps: float = 1e-4) -> np.ndarray:
 
 def solve_3d_point(folder: Path, h: float, size: float, layers: int, cfg: StudyConfig,
                    length: float | None = None, comm=MPI.COMM_WORLD) -> dict:
-    """Solve the 3D slab on the segment at half-thickness h (sphere start); write the point folder."""
+    """Solve the 3D slab on the segment at half-thickness h (``cfg.start3d``); write the point folder.
+
+    The discretisation (degree, quadrature, κ, AL tolerance) is the config's, set explicitly in
+    ``SlabOptions`` (:meth:`StudyConfig.slab_options`) and recorded in the summary's scene. The
+    lift2d start solves the 2D free-thickness model at the study's 2D size for h (a separate solve
+    from the study's own 2D point: Sheet2D's default curvature, COMM-wide) and lifts it.
+    """
     from solver.output import write_midsurface_csv, write_summary
-    from solver.slab3d import SlabOptions, ribbon_problem, solve_ribbon
+    from solver.slab3d import ribbon_problem, solve_ribbon
 
     L = cfg.L if length is None else length
     t0 = time.perf_counter()
-    opts = SlabOptions(s0=cfg.s0, s=cfg.s, h=h, kappa=cfg.kappa, verbose=False, prefix=_prefix("s"))
+    opts = cfg.slab_options(h, _prefix("s"))
     prob = ribbon_problem(L, size, layers, opts, comm=comm)
-    print0(f"[thickness] 3d h = {h:g}: L = {L:.4g}, size {size:.4g}, {layers} layer(s), dofs {prob.dofs()}", comm=comm)
+    size2d = cfg.size2d(h)
+    print0(f"[thickness] 3d h = {h:g}: L = {L:.4g}, P{opts.degree} q{opts.quadrature}, size {size:.4g}, "
+           f"{layers} layer(s), start {cfg.start3d}, dofs {prob.dofs()}", comm=comm)
     try:
-        run = solve_ribbon(prob, "sphere")
+        run = solve_ribbon(prob, cfg.start3d, lift2d_size=size2d if cfg.start3d == "lift2d" else None)
         converged = True
     except Exception as err:  # noqa: BLE001 - a failed point is recorded, not fatal to the study
         print0(f"[thickness] 3d h = {h:g} FAILED: {err}", comm=comm)
@@ -186,7 +261,11 @@ def solve_3d_point(folder: Path, h: float, size: float, layers: int, cfg: StudyC
     phases["total"] = time.perf_counter() - t0
     summary = {
         "scene": {"name": "sphere_ribbon_segment", "length": L, "width": 1.0, "size": size, "layers": layers,
-                  "start": "sphere", "kappa": cfg.kappa, "quadrature": opts.quadrature, "director": "ribbon"},
+                  "start": cfg.start3d, "lift2d_size": size2d if cfg.start3d == "lift2d" else None,
+                  "degree": opts.degree, "quadrature": opts.quadrature, "incompressibility": opts.incompressibility,
+                  "constraint": "centroid" if opts.degree == 2 else "cell mean + pointwise penalty",
+                  "kappa": opts.kappa, "al_tol": opts.al_tol, "size_rule": {"factor": cfg.size_factor,
+                  "max": cfg.size_max, "min": cfg.size_min, "fixed": cfg.size_fixed}, "director": "ribbon"},
         "model": "3d", "h": h, "s0": cfg.s0, "s": cfg.s, "dofs": diag["dofs"], "wall_time_s": phases,
         "continuation_steps": run.get("continuation_steps"), "newton_iterations": run.get("newton_iterations"),
         "al_outer_iterations": run.get("al_outer_iterations"),
@@ -196,6 +275,8 @@ def solve_3d_point(folder: Path, h: float, size: float, layers: int, cfg: StudyC
         "constraint_residual": {"max": diag["constraint_residual"]["centroid_max"], "L2": diag["constraint_residual"]["L2"]},
         "det_F": diag["det_F"], "midsurface": diag["midsurface"], "thickness_profiles": diag["thickness_profiles"],
         "support_reaction_max": diag["support_reaction_max"], "error": run.get("error"),
+        "start_record": {"sheet2d": run.get("sheet2d"), "lift": run.get("lift"),
+                         "wall_time_3d_solve": run.get("wall_time_3d_solve")},
         "files": {"midsurface": "midsurface.csv"},
     }
     write_summary(folder, summary, comm=comm)
@@ -378,13 +459,12 @@ def _bisect(evaluate, lo: float, hi: float, rtol: float, log) -> dict:
 def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
     """Critical thickness of the flat segment in 3D (mirror-symmetric mesh, no perturbation)."""
     from solver.output import write_summary
-    from solver.slab3d import SlabOptions, ribbon_problem
+    from solver.slab3d import ribbon_problem
 
     t0 = time.perf_counter()
     lo, hi = cfg.crit_bracket
-    prob = ribbon_problem(cfg.L, cfg.crit_size, cfg.crit_layers,
-                          SlabOptions(s0=cfg.s0, s=cfg.s, h=hi, kappa=cfg.kappa, perturbation=0.0, verbose=False,
-                                      prefix=_prefix("c")), comm=comm)
+    opts = cfg.slab_options(hi, _prefix("c"), perturbation=0.0)
+    prob = ribbon_problem(cfg.L, cfg.crit_size, cfg.crit_layers, opts, comm=comm)
     prob.start_flat()
     prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
     rec = []
@@ -399,7 +479,8 @@ def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
     # evaluate from thick to thin (each flat state starts from the previous one)
     out = _bisect(evaluate, lo, hi, cfg.crit_rtol, lambda s: print0(s, comm=comm))
     summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "size": cfg.crit_size,
-                         "layers": cfg.crit_layers, "kappa": cfg.kappa}, "model": "3d", "s0": cfg.s0, "s": cfg.s,
+                         "layers": cfg.crit_layers, "degree": opts.degree, "quadrature": opts.quadrature,
+                         "kappa": opts.kappa, "al_tol": opts.al_tol}, "model": "3d", "s0": cfg.s0, "s": cfg.s,
                "dofs": prob.dofs(), "converged": True, "bracket_found": out["bracket"] is not None, "critical": out,
                "states": rec,
                "wall_time_s": {"total": time.perf_counter() - t0}}
@@ -413,23 +494,55 @@ def flat_certificate_3d(h: float, sizes: Sequence[float], cfg: StudyConfig, comm
 
     The flat branch is followed as in :func:`critical_3d` (continuation in s at h = crit_bracket[1],
     then h directly); returns the negative pivots at κ and 10κ per size."""
-    from solver.slab3d import SlabOptions, ribbon_problem
+    from solver.slab3d import ribbon_problem
 
     rows = []
     for size in sizes:
         t0 = time.perf_counter()
-        prob = ribbon_problem(cfg.L, size, cfg.crit_layers,
-                              SlabOptions(s0=cfg.s0, s=cfg.s, h=cfg.crit_bracket[1], kappa=cfg.kappa, perturbation=0.0,
-                                          verbose=False, prefix=_prefix("f")), comm=comm)
+        prob = ribbon_problem(cfg.L, size, cfg.crit_layers, cfg.slab_options(cfg.crit_bracket[1], _prefix("f"), 0.0),
+                              comm=comm)
         prob.start_flat()
         prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
         st = prob.flat_state(h)
-        st.update({"size": size, "layers": cfg.crit_layers, "dofs": prob.dofs(), "wall_time": time.perf_counter() - t0})
+        st.update({"size": size, "layers": cfg.crit_layers, "degree": cfg.degree3d, "quadrature": cfg.quadrature3d,
+                   "dofs": prob.dofs(), "wall_time": time.perf_counter() - t0})
         print0(f"[thickness] flat 3d h = {h:g}, size {size:g}: negative pivots {st['negative_eigenvalues']} "
                f"(10κ: {st['negative_eigenvalues_10kappa']}), {st['dofs']}", comm=comm)
         rows.append(st)
         prob.destroy()
     return rows
+
+
+def critical_check_3d(folder: Path, bracket: Sequence[float] | None, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
+    """The 3D flat-state certificate at both ends of the bisection's bracket on ``cfg.crit_check_size``.
+
+    The flat branch is followed as in :func:`critical_3d` (continuation in s at crit_bracket[1], then
+    h, thick to thin): the bracket is mesh-converged if hi is stable and lo unstable on this mesh too."""
+    from solver.output import write_summary
+    from solver.slab3d import ribbon_problem
+
+    t0 = time.perf_counter()
+    opts = cfg.slab_options(cfg.crit_bracket[1], _prefix("k"), perturbation=0.0)
+    states = []
+    if bracket:
+        prob = ribbon_problem(cfg.L, cfg.crit_check_size, cfg.crit_layers, opts, comm=comm)
+        prob.start_flat()
+        prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
+        for h in sorted(bracket, reverse=True):
+            st = prob.flat_state(h)
+            st.update({"size": cfg.crit_check_size, "layers": cfg.crit_layers, "dofs": prob.dofs()})
+            print0(f"[thickness] critical check 3d h = {h:.5g}, size {cfg.crit_check_size:g}: negative pivots "
+                   f"{st['negative_eigenvalues']} (10κ: {st['negative_eigenvalues_10kappa']})", comm=comm)
+            states.append(st)
+        prob.destroy()
+    summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "size": cfg.crit_check_size,
+                         "layers": cfg.crit_layers, "degree": opts.degree, "quadrature": opts.quadrature,
+                         "kappa": opts.kappa}, "model": "3d", "s0": cfg.s0, "s": cfg.s, "bracket": bracket,
+               "converged": True, "states": states,
+               "consistent": bool(states and states[0]["stable"] and not states[-1]["stable"]),
+               "wall_time_s": {"total": time.perf_counter() - t0}}
+    write_summary(folder, summary, comm=comm)
+    return summary
 
 
 def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
@@ -484,19 +597,13 @@ def plan(cfg: StudyConfig) -> list[tuple[str, dict]]:
     hs = sorted(cfg.hs, reverse=True)
     for h in hs:
         size = cfg.size3d(h)
-        nx, ny = cfg.cells2d(size)
+        nx, ny = cfg.cells2d(cfg.size2d(h))
         for m in cfg.models:
             spec = {"model": m, "h": h, "size": size, "layers": cfg.layers, "nx": nx, "ny": ny}
             pts.append((point_key(m, h), spec))
-    if cfg.critical:
-        nx, ny = cfg.cells2d(cfg.crit_size)
-        for m in ("3d", "2d-blended", "2d-blended-free"):
-            if m in cfg.models:
-                pts.append((f"critical_{m}", {"model": m, "critical": True, "nx": nx, "ny": ny}))
-    if cfg.refine:
-        h = min(hs)
+    for h in cfg.refinement_hs():
         size = cfg.size3d(h)
-        nx, ny = cfg.cells2d(size)
+        nx, ny = cfg.cells2d(cfg.size2d(h))
         # 2D: the free-thickness model only (the one 3D is compared with), 1.5× the cells per direction
         # (2× took > 6 min per Newton pass at 61k dofs for the AL-constrained model on this machine)
         for m in [m for m in cfg.models if m in ("3d", "2d-blended-free")]:
@@ -505,6 +612,21 @@ def plan(cfg: StudyConfig) -> list[tuple[str, dict]]:
             pts.append((point_key(m, h, "fine"), spec))
         if "3d" in cfg.models:
             pts.append((point_key("3d", h, "layers"), {"model": "3d", "h": h, "size": size, "layers": cfg.layers + 1}))
+            if cfg.refine_kappa_factor:  # P3: the pointwise penalty is part of the discrete model
+                pts.append((point_key("3d", h, "kappa"), {"model": "3d", "h": h, "size": size, "layers": cfg.layers,
+                                                          "kappa": cfg.kappa * cfg.refine_kappa_factor}))
+    if cfg.critical:
+        nx, ny = cfg.cells2d(cfg.crit_size2d)
+        for m in ("3d", "2d-blended", "2d-blended-free"):
+            if m in cfg.models:
+                pts.append((f"critical_{m}", {"model": m, "critical": True, "nx": nx, "ny": ny}))
+        if cfg.crit_check_size is not None and "3d" in cfg.models:
+            pts.append(("critical_3d_check", {"model": "3d", "critical_check": True}))
+        if cfg.crit_size2d_fine is not None:  # mesh dependence of the 2D brackets
+            nx, ny = cfg.cells2d(cfg.crit_size2d_fine)
+            for m in ("2d-blended", "2d-blended-free"):
+                if m in cfg.models:
+                    pts.append((f"critical_{m}_fine", {"model": m, "critical": True, "nx": nx, "ny": ny}))
     return pts
 
 
@@ -524,10 +646,13 @@ def run_study(out: str | Path, cfg: StudyConfig, comm=MPI.COMM_WORLD, analyse_on
         sp = specs[key]
         m = sp["model"]
         t = time.perf_counter()
-        if sp.get("critical"):
+        if sp.get("critical_check"):
+            res = critical_check_3d(folder, store.load("critical_3d")["critical"]["bracket"], cfg, comm)
+        elif sp.get("critical"):
             res = critical_3d(folder, cfg, comm) if m == "3d" else critical_2d(folder, m, sp["nx"], sp["ny"], cfg, comm)
         elif m == "3d":
-            res = solve_3d_point(folder, sp["h"], sp["size"], sp["layers"], cfg, comm=comm)
+            c3 = dataclasses.replace(cfg, kappa=sp["kappa"]) if "kappa" in sp else cfg
+            res = solve_3d_point(folder, sp["h"], sp["size"], sp["layers"], c3, comm=comm)
         else:
             res = solve_2d_point(folder, m, sp["h"], sp["nx"], sp["ny"], cfg, comm=comm)
         print0(f"[thickness] {key}: done in {time.perf_counter() - t:.1f} s (study {time.perf_counter() - t0:.0f} s)",
@@ -543,6 +668,27 @@ def run_study(out: str | Path, cfg: StudyConfig, comm=MPI.COMM_WORLD, analyse_on
 
 
 # ====================================================================== analysis (rank 0)
+def _grid_radius(ref: np.ndarray, X: np.ndarray, L: float, n: int = 41) -> float | None:
+    """Radius of the sphere fitted to a surface sampled on a common n×n grid of S = [0, L]×[0, 1].
+
+    The vertex fits (``sphere_radius``) weight each model's mesh differently; this samples every
+    model at the same reference points, the surface interpolated linearly from its vertex values
+    (the interpolation sag ~size²/(8R) is ≤ 6e-4 on the study's meshes). None if flat."""
+    from scipy.interpolate import LinearNDInterpolator
+
+    from solver.diagnostics import fit_sphere
+
+    g = np.linspace(0.0, 1.0, n)
+    G = np.column_stack([np.repeat(g * L, n), np.tile(g, n)])
+    q = LinearNDInterpolator(ref, X)(G)
+    q = q[np.all(np.isfinite(q), axis=1)]
+    try:
+        R = fit_sphere(q)["radius"]
+    except ValueError:
+        return None
+    return float(R) if R < 1e3 else None
+
+
 def _profile_predictions(prof: dict, H: float, K: float) -> dict:
     """Compare one 3D profile with eq. phi_powers (J = 1 and measured J) and φ = x₃."""
     x3 = np.asarray(prof["x3"])
@@ -634,6 +780,8 @@ def analyse(out: Path, cfg: StudyConfig, specs: dict | None = None) -> dict:
         for m in cfg.models:
             rrow[f"R {m}"] = pts[m]["midsurface"].get("sphere_radius") if pts.get(m) else None
             rrow[f"sphere rms {m}"] = pts[m]["midsurface"].get("sphere_rms") if pts.get(m) else None
+        for m in cfg.models:  # the same sample points for every model (vertex fits weight the meshes differently)
+            rrow[f"Rg {m}"] = _grid_radius(*mid(point_key(m, h)), L) if pts.get(m) else None
         rows_r.append(rrow)
         # (c), (d) profiles
         p3 = pts.get("3d")
@@ -696,16 +844,18 @@ def analyse(out: Path, cfg: StudyConfig, specs: dict | None = None) -> dict:
         figs["radius"] = "radius.png"
     res["slopes"] = slopes
     res["figures"] = figs
-    # ---------------- refinement at the smallest h
-    res["refinement"] = _refinement(store, cfg, min(hs))
+    # ---------------- refinement (discretisation error) at the refined h
+    res["refinement"] = [r for h in cfg.refinement_hs() for r in _refinement(store, cfg, h, rows_e, rows_r)]
     # ---------------- critical thicknesses
     crit = {}
-    for m in ("3d", "2d-blended", "2d-blended-free"):
+    for m in ("3d", "2d-blended", "2d-blended-free", "2d-blended_fine", "2d-blended-free_fine"):
         p = load(f"critical_{m}")
         if p:
             crit[m] = {"bracket": p["critical"]["bracket"], "h_critical": p["critical"]["h_critical"],
                        "mesh": p["scene"], "dofs": p["dofs"]}
     res["critical"] = crit
+    chk = load("critical_3d_check")
+    res["critical_check"] = chk["states"] if chk else []
     res["tables"] = write_tables(out, res, cfg)
     (out / "results.json").write_text(json.dumps(_clean(res), indent=1) + "\n")
     return _clean(res)
@@ -740,15 +890,32 @@ def _profile_figure(path: Path, rows_p: list, store: PointStore, hs: Sequence[fl
     plt.close(fig)
 
 
-def _refinement(store: PointStore, cfg: StudyConfig, h: float) -> list[dict]:
-    """|Q(coarse) − Q(fine)| at the smallest h, for each model and quantity."""
+def _refinement(store: PointStore, cfg: StudyConfig, h: float, rows_e: list | None = None,
+                rows_r: list | None = None) -> list[dict]:
+    """|Q(coarse) − Q(refined)| at h for each model and refinement, beside the 3D–2D effects it must resolve.
+
+    For the 3D rows the discretisation-error estimate (the change under refinement) of E/A, R and the
+    mid-surface is reported next to the differences the study reports at this h: |E3D − E_free|/A,
+    |E3D − E_paper|/A, |R3D − R_free| and the rms distance 3D–free 2D surface, and each ratio
+    error/effect (< 1: the effect is resolved by this refinement)."""
     rows = []
-    for m, variant in [(m, v) for m in cfg.models for v in ("fine", "layers")]:
+    e_row = next((r for r in rows_e or [] if r["h"] == h), {})
+    r_row = next((r for r in rows_r or [] if r["h"] == h), {})
+    dist = None
+    if store.done(point_key("3d", h)) and store.done(point_key("2d-blended-free", h)):
+        r3, X3 = read_midsurface(store.folder(point_key("3d", h)) / "midsurface.csv")
+        r2, X2 = read_midsurface(store.folder(point_key("2d-blended-free", h)) / "midsurface.csv")
+        dist = surface_distance(r3, X3, r2, X2)["rms"]
+    labels = {"fine": f"in-plane x{cfg.refine_factor:g}", "layers": "layers +1",
+              "kappa": f"kappa x{cfg.refine_kappa_factor:g}" if cfg.refine_kappa_factor else "kappa"}
+    for m, variant in [(m, v) for m in cfg.models for v in ("fine", "layers", "kappa")]:
         a, b = point_key(m, h), point_key(m, h, variant)
         if not (store.done(a) and store.done(b)):
             continue
         pa, pb = store.load(a), store.load(b)
-        row = {"model": m, "refined": "in-plane" if variant == "fine" else "layers +1", "h": h,
+        row = {"model": m, "refined": labels[variant] if m == "3d" else "cells x1.5", "h": h,
+               "dofs coarse": sum(v for v in pa["dofs"].values() if isinstance(v, (int, float))),
+               "dofs fine": sum(v for v in pb["dofs"].values() if isinstance(v, (int, float))),
                "E/A coarse": pa["energy"]["per_area"], "E/A fine": pb["energy"]["per_area"],
                "dE/A": abs(pa["energy"]["per_area"] - pb["energy"]["per_area"]),
                "R coarse": pa["midsurface"].get("sphere_radius"), "R fine": pb["midsurface"].get("sphere_radius")}
@@ -757,9 +924,20 @@ def _refinement(store: PointStore, cfg: StudyConfig, h: float) -> list[dict]:
         ra, Xa = read_midsurface(store.folder(a) / "midsurface.csv")
         rb, Xb = read_midsurface(store.folder(b) / "midsurface.csv")
         row["surface rms coarse-fine"] = surface_distance(ra, Xa, rb, Xb)["rms"]
-        if m == "3d" and pa.get("thickness_profiles") and pb.get("thickness_profiles"):
-            row["dphi'(0)"] = max(abs(u["phi_prime0"] - v["phi_prime0"]) for u, v in
-                                  zip(pa["thickness_profiles"], pb["thickness_profiles"]))
+        if m == "3d":
+            if pa.get("thickness_profiles") and pb.get("thickness_profiles"):
+                row["dphi'(0)"] = max(abs(u["phi_prime0"] - v["phi_prime0"]) for u, v in
+                                      zip(pa["thickness_profiles"], pb["thickness_profiles"]))
+            eff = {"|E3d-Efree|/A": abs(e_row.get("3d - 2d-blended-free", np.nan)),
+                   "|E3d-Epaper|/A": abs(e_row.get("3d - 2d-blended", np.nan)),
+                   "|R3d-Rfree|": abs((r_row.get("R 3d") or np.nan) - (r_row.get("R 2d-blended-free") or np.nan)),
+                   "rms 3d-free": dist if dist is not None else np.nan}
+            row.update(eff)
+            row["dE/|E3d-Efree|"] = row["dE/A"] / eff["|E3d-Efree|/A"]
+            row["dE/|E3d-Epaper|"] = row["dE/A"] / eff["|E3d-Epaper|/A"]
+            if "dR" in row:
+                row["dR/|R3d-Rfree|"] = row["dR"] / eff["|R3d-Rfree|"]
+            row["dsurf/rms 3d-free"] = row["surface rms coarse-fine"] / eff["rms 3d-free"]
         rows.append(row)
     return rows
 
@@ -804,11 +982,23 @@ def write_tables(out: Path, res: dict, cfg: StudyConfig) -> str:
                 lines.append(f"- {fig}: {lab}: {v:.3f}" if v is not None and np.isfinite(v) else f"- {fig}: {lab}: n/a")
         md.append("\n".join(lines) + "\n")
     if res["refinement"]:
-        cols = list(dict.fromkeys(c for row in res["refinement"] for c in row))
-        md.append("## refinement at the smallest h (discretisation error)\n\n" + markdown_table(res["refinement"], cols))
+        cols = ["model", "refined", "h", "dofs coarse", "dofs fine", "E/A coarse", "E/A fine", "dE/A", "R coarse",
+                "R fine", "dR", "surface rms coarse-fine", "dphi'(0)"]
+        md.append("## refinement (discretisation error)\n\n" + markdown_table(res["refinement"], cols))
+        rows3 = [r for r in res["refinement"] if r["model"] == "3d"]
+        if rows3:
+            cols = ["refined", "h", "dE/A", "|E3d-Efree|/A", "dE/|E3d-Efree|", "|E3d-Epaper|/A", "dE/|E3d-Epaper|", "dR",
+                    "|R3d-Rfree|", "dR/|R3d-Rfree|", "surface rms coarse-fine", "rms 3d-free", "dsurf/rms 3d-free"]
+            md.append("## 3D discretisation error against the 3D–2D differences it must resolve (ratio < 1: resolved)\n\n"
+                      + markdown_table(rows3, cols))
     if res["critical"]:
-        rows = [{"model": m, "h_c": v["h_critical"], "bracket": v["bracket"], "mesh": v["mesh"]} for m, v in res["critical"].items()]
-        md.append("## critical thickness of the flat state\n\n" + markdown_table(rows, ["model", "h_c", "bracket", "mesh"]))
+        rows = [{"model": m, "h_c": v["h_critical"], "bracket": v["bracket"], "mesh": v["mesh"], "dofs": v.get("dofs")}
+                for m, v in res["critical"].items()]
+        md.append("## critical thickness of the flat state\n\n" + markdown_table(rows, ["model", "h_c", "bracket", "mesh", "dofs"]))
+    if res.get("critical_check"):
+        md.append("## 3D flat-state certificate at the bracket ends on a finer mesh\n\n" + markdown_table(
+            res["critical_check"], ["h", "size", "layers", "dofs", "negative_eigenvalues", "negative_eigenvalues_10kappa",
+                                    "stable", "newton_iterations", "midsurface_z_span"]))
     text = "\n".join(md)
     (out / "tables.md").write_text(text)
     return text
@@ -835,7 +1025,7 @@ def segment_check(out: str | Path, h: float, cfg: StudyConfig, comm=MPI.COMM_WOR
         for Lk in Ls:
             tag = "full" if abs(Lk - ell) < 1e-9 else f"L{Lk:.4g}"
             key = point_key(m, h, tag) if abs(Lk - L) > 1e-12 else point_key(m, h)
-            nx, ny = cfg.cells2d(size, Lk)
+            nx, ny = cfg.cells2d(cfg.size2d(h), Lk)
             specs[key] = (m, Lk, nx, ny)
 
     def solve(key, folder):
@@ -876,7 +1066,7 @@ def segment_check(out: str | Path, h: float, cfg: StudyConfig, comm=MPI.COMM_WOR
 
 # ====================================================================== command line
 #: the CI-sized study (tests/test_thickness_study.py, ``--quick``): two thicknesses in the curved regime
-QUICK = dict(hs=(0.01, 0.007), size_fixed=0.07, refine=False, critical=False, size2d_ratio=1.0,
+QUICK = dict(hs=(0.01, 0.007), size_fixed=0.14, size2d_fixed=0.07, refine=False, critical=False,
              models=("3d", "2d-blended", "2d-blended-free"))
 
 
@@ -886,22 +1076,33 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--hs", type=float, nargs="+", default=None, help="half-thicknesses (default 0.03 … 0.0025)")
     ap.add_argument("--length", default="1.0", help="segment length L, or 'full' for the ribbon's ℓ")
     ap.add_argument("--models", nargs="+", default=list(ALL_MODELS), choices=list(ALL_MODELS))
-    ap.add_argument("--size-factor", type=float, default=None, help="3D size = factor·√(hR) (default 0.5)")
+    ap.add_argument("--p2-legacy", action="store_true",
+                    help="the first study's 3D discretisation (P2, q = 2, sphere start, size 0.5√(hR)): locks in bending")
+    ap.add_argument("--degree3d", type=int, default=None, choices=(2, 3), help="3D Lagrange degree (default 3)")
+    ap.add_argument("--quadrature3d", type=int, default=None, help="3D quadrature degree (default 4)")
+    ap.add_argument("--start3d", default=None, choices=("sphere", "lift2d"), help="3D start (default lift2d)")
+    ap.add_argument("--size-factor", type=float, default=None, help="3D size = factor·√(hR) (default 0.7)")
     ap.add_argument("--size-max", type=float, default=None, help="largest 3D size (default 0.125)")
     ap.add_argument("--size", type=float, default=None, help="one 3D size for all h (overrides the rule)")
-    ap.add_argument("--layers", type=int, default=None, help="P2 layers through the thickness (default 1)")
-    ap.add_argument("--no-refine", action="store_true", help="skip the refinement at the smallest h")
+    ap.add_argument("--size2d", type=float, default=None, help="one 2D size for all h (overrides the rule)")
+    ap.add_argument("--layers", type=int, default=None, help="3D element layers through the thickness (default 1)")
+    ap.add_argument("--kappa", type=float, default=None, help="3D AL/penalty parameter (default 1e3)")
+    ap.add_argument("--refine-hs", type=float, nargs="+", default=None, help="refine at these h (default 0.01 0.0035)")
+    ap.add_argument("--no-refine", action="store_true", help="skip the refinement")
     ap.add_argument("--no-critical", action="store_true", help="skip the critical-thickness bisections")
     ap.add_argument("--crit-size", type=float, default=None, help="3D size of the flat-state bisection (default 0.1)")
     ap.add_argument("--crit-rtol", type=float, default=None, help="relative bracket width (default 0.05)")
     ap.add_argument("--segment-check", type=float, default=None, metavar="H",
                     help="also compare segment and full ribbon at this h (3D and 2D free-thickness)")
-    ap.add_argument("--quick", action="store_true", help="the CI-sized study: h = 0.01, 0.007, 3D size 0.07, no stretch model, no bisection/refinement")
+    ap.add_argument("--quick", action="store_true", help="the CI-sized study: h = 0.01, 0.007, 3D P3 size 0.14, 2D size 0.07, "
+                    "no stretch model, no bisection/refinement")
     ap.add_argument("--analyse-only", action="store_true", help="only recompute tables/figures from stored points")
 
 
 def config_from_args(a: argparse.Namespace) -> StudyConfig:
     kw: dict[str, Any] = {}
+    if a.p2_legacy:
+        kw.update(P2_LEGACY)
     if a.quick:
         kw.update(QUICK)
     if a.hs:
@@ -909,11 +1110,16 @@ def config_from_args(a: argparse.Namespace) -> StudyConfig:
     kw["length"] = None if str(a.length) == "full" else float(a.length)
     if not a.quick or a.models != list(ALL_MODELS):
         kw["models"] = tuple(a.models)
-    for name in ("size_factor", "size_max", "layers", "crit_size", "crit_rtol"):
+    for name in ("degree3d", "quadrature3d", "start3d", "size_factor", "size_max", "layers", "kappa", "crit_size",
+                 "crit_rtol"):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
     if a.size is not None:
         kw["size_fixed"] = a.size
+    if a.size2d is not None:
+        kw["size2d_fixed"] = a.size2d
+    if a.refine_hs:
+        kw["refine_hs"] = tuple(a.refine_hs)
     if a.no_refine:
         kw["refine"] = False
     if a.no_critical:
