@@ -52,7 +52,9 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--h", type=float, default=0.01, help="half-thickness (units of the width)")
     ap.add_argument("--out", default="results/sphere_ribbon_3d", help="output folder")
     ap.add_argument("--length", default="3.0", help="ribbon length, or 'full' for the paper's ℓ")
-    ap.add_argument("--size", type=float, default=0.05, help="in-plane element size (docs/solver3d.md, mesh study)")
+    ap.add_argument("--size", type=float, default=0.14, help="in-plane element size (docs/solver3d.md, mesh study)")
+    ap.add_argument("--degree", type=int, default=3, choices=[2, 3],
+                    help="Lagrange degree of the displacement (P2 locks in bending: docs/solver3d.md)")
     ap.add_argument("--layers", type=int, default=1, help="layers through the thickness")
     ap.add_argument("--start", default="lift2d", choices=["sphere", "flat", "lift2d"],
                     help="start strategy: analytic sphere zone, flat + continuation in s, or the 2D free-thickness "
@@ -62,7 +64,8 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--s0", type=float, default=0.5)
     ap.add_argument("--s", type=float, default=1.0)
     ap.add_argument("--kappa", type=float, default=1000.0, help="augmented-Lagrangian penalty")
-    ap.add_argument("--quadrature", type=int, default=2, help="quadrature degree of the energy")
+    ap.add_argument("--quadrature", type=int, default=None,
+                    help="quadrature degree of the energy (default: 2 for P2, 4 for P3)")
     ap.add_argument("--no-fields", action="store_true", help="skip the XDMF/PNG output (tests)")
     return ap.parse_args(argv)
 
@@ -76,10 +79,10 @@ def main(argv=None) -> dict:
     length = rib.ell if a.length == "full" else float(a.length)
 
     # --- the problem: mesh (rank 0, distributed), spaces, forms, supports
-    opts = SlabOptions(s0=a.s0, s=a.s, h=a.h, kappa=a.kappa, quadrature=a.quadrature, verbose=False,
-                       prefix="ribbon3d_")
+    opts = SlabOptions(s0=a.s0, s=a.s, h=a.h, degree=a.degree, kappa=a.kappa, quadrature=a.quadrature,
+                       verbose=False, prefix="ribbon3d_")
     prob = ribbon_problem(length, a.size, a.layers, opts, comm=comm)
-    print0(f"sphere ribbon 3D: {length:.4g} x 1 x 2h, h = {a.h}, size {a.size}, {a.layers} layer(s), "
+    print0(f"sphere ribbon 3D: {length:.4g} x 1 x 2h, h = {a.h}, P{opts.degree} (q = {opts.quadrature}), size {a.size}, {a.layers} layer(s), "
            f"dofs {prob.dofs()}, {comm.size} rank(s)")
 
     # --- solve: the lifted 2D solution (or the sphere, or flat + continuation in s), AL outer loop, certificate
@@ -110,7 +113,8 @@ def main(argv=None) -> dict:
     ref_energy = 3 * float(rib.rho) ** (-1 / 3) * prob.vol  # the free-body (h → 0) stretching minimum
     summary = {
         "scene": {"name": "sphere_ribbon_3d", "length": length, "width": 1.0, "size": a.size, "layers": a.layers,
-                  "start": a.start, **({"size2d": a.size2d} if a.start == "lift2d" else {}), "kappa": a.kappa, "quadrature": a.quadrature, "director": "ribbon"},
+                  "start": a.start, **({"size2d": a.size2d} if a.start == "lift2d" else {}), "kappa": a.kappa, "degree": opts.degree, "quadrature": opts.quadrature,
+                  "director": "ribbon"},
         "model": "3d", "h": a.h, "s0": a.s0, "s": a.s, "ranks": comm.size,
         "dofs": diag["dofs"], "wall_time_s": phases,
         "continuation_steps": run["continuation_steps"], "newton_iterations": run["newton_iterations"],

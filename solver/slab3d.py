@@ -2,7 +2,7 @@
 
 Formulation (``docs/solver3d.md``; forms in ``forms/slab.py``):
 
-* unknown: the displacement u ∈ P2³ on the scaled slab mesh (ζ = x₃/h ∈ [−1, 1], ``meshes.slab_3d``);
+* unknown: the displacement u ∈ P3³ (default; P2³ available) on the scaled slab mesh (ζ = x₃/h ∈ [−1, 1], ``meshes.slab_3d``);
   h, s₀, s, κ are ``fem.Constant``s and the multiplier λ a DG0 Function, so nothing recompiles in a
   continuation;
 * energy E[u] = ∫ F(C) dV with the neo-classical density, quadrature degree ``quadrature`` (explicit);
@@ -59,6 +59,10 @@ class SlabError(ValueError):
     """Bad input for the slab problem (the message names the parameter)."""
 
 
+#: energy quadrature degree per displacement degree (benchmarks/bench_slab3d.py; docs/solver3d.md)
+DEFAULT_QUADRATURE: dict[int, int] = {2: 2, 3: 4}
+
+
 @dataclasses.dataclass
 class SlabOptions:
     """Parameters of a slab solve (defaults: the measured trade-offs of benchmarks/bench_slab3d.py)."""
@@ -66,8 +70,12 @@ class SlabOptions:
     s0: float = 0.5
     s: float = 1.0
     h: float = 0.01
-    degree: int = 2  #: Lagrange degree of u (2 or 3; 3 uses the cell-mean constraint, docs/solver3d.md "P3")
-    quadrature: int = 2  #: quadrature degree of the energy density (UFL's estimate is far higher)
+    #: Lagrange degree of u: 3 (default: P2 locks in bending on every affordable mesh, docs/solver3d.md "P3")
+    #: or 2 (centroid constraint; kept for comparison and cheap coarse checks)
+    degree: int = 3
+    #: quadrature degree of the energy density; None: 2 for P2, 4 for P3 (measured trade-offs,
+    #: docs/solver3d.md "Quadrature"; UFL's own estimate is 22/42/62 and far costlier)
+    quadrature: int | None = None
     incompressibility: str = "al"  #: "al" (exact, default) or "penalty" (quasi-incompressible)
     kappa: float = 1000.0  #: AL/penalty parameter (units of the energy density; see docs/solver3d.md)
     al_tol: float = 1e-10  #: max |J − 1| at the centroids
@@ -79,6 +87,10 @@ class SlabOptions:
     newton_atol: float = 1e-10  #: absolute residual tolerance, scaled by h·|S| (energy scale)
     verbose: bool = True
     prefix: str = "slab3d_"
+
+    def __post_init__(self) -> None:
+        if self.quadrature is None:
+            self.quadrature = DEFAULT_QUADRATURE.get(self.degree, 2 * self.degree - 2)
 
     def validate(self) -> None:
         if not self.s0 > -1:

@@ -83,8 +83,10 @@ def test_exact_constraint_is_kappa_independent_and_penalty_converges_like_one_ov
     md = _slab(size=0.25, layers=2)
     out = {}
     for inc, kappa in (("al", 100.0), ("al", 1000.0), ("penalty", 1e3), ("penalty", 1e4)):
-        prob = SlabProblem(md, "ribbon", SlabOptions(h=0.05, kappa=kappa, incompressibility=inc, verbose=False,
-                                                     perturbation=0.0, prefix=f"alpen_{inc}{int(kappa)}_"))
+        # P2 (centroid constraint): the exactly enforced pair. P3's cell-mean AL adds a pointwise penalty and is
+        # κ-dependent by design (docs/solver3d.md "P3"); its κ-effect is measured in the benchmarks.
+        prob = SlabProblem(md, "ribbon", SlabOptions(h=0.05, degree=2, kappa=kappa, incompressibility=inc,
+                                                     verbose=False, perturbation=0.0, prefix=f"alpen_{inc}{int(kappa)}_"))
         prob.start_flat()
         prob.continuation_s(1.0, step=0.5, perturb_unstable=False)
         out[(inc, kappa)] = (prob.energy(), prob.constraint_residual()["centroid_max"])

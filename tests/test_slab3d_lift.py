@@ -44,14 +44,18 @@ def test_cross_mesh_evaluation_and_isochoric_lift_of_an_affine_sheet():
     assert abs(info["J_min"] - a * b) < 1e-12 and abs(info["J_max"] - a * b) < 1e-12
     Jc = prob.centroid_J()
     n = prob.Q.dofmap.index_map.size_local
-    assert comm.allreduce(float(np.abs(Jc[:n] - 1).max()), op=MPI.MAX) < 1e-12
+    # round-off only: the P3 default's cell mean of J sums 14 quadrature points of F with ∂ζ/h = 20·∂ζ
+    # (measured 4.5e-12; P2's centroid value 1e-13)
+    assert comm.allreduce(float(np.abs(Jc[:n] - 1).max()), op=MPI.MAX) < 2e-11
     prob.destroy()
 
 
 def test_lift2d_start_reaches_the_sphere_start_state():
     out = {}
     for start in ("sphere", "lift2d"):
-        prob = ribbon_problem(2.0, 0.2, 1, SlabOptions(h=0.01, verbose=False, prefix=f"liftcmp_{start}_"))
+        # P2: the cheap discretisation is enough to show the two starts reach one state (the P3 default's
+        # lift2d path is exercised by tests/test_slab3d_ribbon.py)
+        prob = ribbon_problem(2.0, 0.2, 1, SlabOptions(h=0.01, degree=2, verbose=False, prefix=f"liftcmp_{start}_"))
         run = solve_ribbon(prob, start)
         d, _, _ = prob.diagnostics()
         assert run["stable"] and run["negative_eigenvalues"] == 0, start

@@ -1,14 +1,16 @@
 """The sphere ribbon in 3D on coarse settings: flat-stability transition, a regression, parallel agreement.
 
 References (all from runs of a *different*, finer or independent computation, see docs/solver3d.md):
-- flat stability: the bisection of benchmarks/bench_slab3d_critical.py on the same mesh
+- flat stability (P2, explicitly: the bracket was measured for P2): the bisection of benchmarks/bench_slab3d_critical.py on the same mesh
   (segment 1.5×1, size 0.125, 2 layers) bracketed h_c ∈ [0.00800, 0.00825]; the test certifies the
   flat state on both sides with a margin of ~1.35× (stable at h = 0.011, unstable at h = 0.006);
-- regression: radius and energy of the coarse curved state against the refinement study
-  (benchmarks/results/slab3d_bench.jsonl, segment L = 3, h = 0.01): against the stored value of
-  this coarse setting to solver tolerance (1e-8 in E, 1e-5 in R), and bracketed by the finest run
-  (size 0.05: membrane locking makes the coarse radius 91 % too large and its energy 3.3e-5 too
-  high: the coarse setting is a regression guard, not an accuracy claim);
+- regression (the default discretisation, P3 with the lift2d start, on its coarsest mesh): radius and
+  energy of the curved state against the P3 refinement study (benchmarks/results/slab3d/mesh.jsonl,
+  segment L = 3, h = 0.01): against the stored value of this setting to solver tolerance (1e-8 in E,
+  1e-5 in R); against the finest P3 run (size 0.07, 72k dofs: the coarse radius is 0.16 % low, the
+  energy 1.4e-6 relative high) within 1 % / 5e-6; and against an independent discretisation of the
+  h → 0-consistent reduced model, the mesh-converged 2D free-thickness sheet on the same segment and h
+  (R_vert = 2.2541, Sheet2D lifted, size 0.05; measured difference 1e-4 relative) within 1 %;
 - parallel: the same demo run serially and under mpirun -n 2 (the energy is a sum of the same
   cell contributions: agreement to solver tolerance, 1e-8 relative).
 """
@@ -18,11 +20,11 @@ from helpers import run_demo
 from solver.slab3d import SlabOptions, ribbon_problem
 
 #: coarse regression setting and the values measured for it (docs/solver3d.md, refinement study)
-COARSE = {"length": 3.0, "size": 0.14, "layers": 1, "h": 0.01}
+COARSE = {"length": 3.0, "size": 0.2, "layers": 1, "h": 0.01}  # P3 (the demo's default degree), lift2d start
 
 
 def test_flat_state_loses_stability_between_the_measured_bracket():
-    prob = ribbon_problem(1.5, 0.125, 2, SlabOptions(h=0.011, kappa=1000.0, perturbation=0.0, verbose=False,
+    prob = ribbon_problem(1.5, 0.125, 2, SlabOptions(h=0.011, degree=2, kappa=1000.0, perturbation=0.0, verbose=False,
                                                      prefix="flatcrit_"))
     prob.start_flat()
     prob.continuation_s(1.0, step=0.5, perturb_unstable=False, label="s flat")
@@ -53,15 +55,24 @@ def test_coarse_ribbon_regression_and_parallel(shared_tmp_path):
     # regression against the stored coarse value (solver tolerance and platform round-off)
     assert abs(E1 - REF["energy"]) < 1e-8 * REF["energy"], (E1, REF["energy"])
     assert abs(R1 - REF["radius"]) < 1e-5 * REF["radius"], (R1, REF["radius"])
-    # the finest run of the refinement study: the coarse mesh is stiffer (membrane locking), so its
-    # radius is larger and its energy higher; both within the measured discretisation gap
-    assert FINEST["radius"] < R1 < 2.0 * FINEST["radius"]
-    assert 0 < E1 - FINEST["energy"] < 1e-4 * FINEST["energy"]
-    # sphere-like: rms distance to the fitted sphere below 0.2 % of R (measured 0.14 %)
-    assert runs[1]["midsurface"]["sphere_rms"] < 2e-3 * R1
+    assert runs[1]["scene"]["degree"] == 3 and runs[1]["scene"]["quadrature"] == 4
+    # the finest P3 run: the coarse mesh's energy is above it (a conforming refinement of the same
+    # constrained problem, up to the κ-dependent in-cell penalty) and its radius within 1 %
+    assert 0 < E1 - FINEST["energy"] < 5e-6 * FINEST["energy"], (E1, FINEST["energy"])
+    assert abs(R1 / FINEST["radius"] - 1) < 0.01, (R1, FINEST["radius"])
+    # an independent discretisation: the 2D free-thickness model at the same h (docs/solver3d.md)
+    assert abs(R1 / SHEET2D_FREE["radius"] - 1) < 0.01, (R1, SHEET2D_FREE["radius"])
+    # sphere-like: the rms distance to the fitted sphere is the free-edge layers' (width ~√(hR) ≈ 0.15),
+    # ≈ 0.006 on every mesh of both degrees (P2 0.14 → 0.07: 5.9e-3, 5.7e-3); below 1 % of the width,
+    # and the stored value of this setting to solver tolerance
+    rms = runs[1]["midsurface"]["sphere_rms"]
+    assert rms < 0.01 and abs(rms - REF["sphere_rms"]) < 1e-6, rms
 
 
-# values from the refinement study (benchmarks/results/slab3d_bench.jsonl; docs/solver3d.md)
-# (segment 3×1, h = 0.01, 1 layer, q = 2, AL κ = 1e3, sphere start; measured on dolfinx 0.5.2)
-REF = {"energy": 0.1635493999924034, "radius": 4.322914256423403}  # size 0.14 (this test's setting)
-FINEST = {"energy": 0.16354403019793687, "radius": 2.2658509924581853}  # size 0.05, the finest run
+# values from the P3 mesh study (benchmarks/results/slab3d/mesh.jsonl; docs/solver3d.md "P3")
+# (segment 3×1, h = 0.01, 1 layer, P3, q = 4, AL κ = 1e3, lift2d start; measured on dolfinx 0.5.2);
+# radius = the least-squares sphere through the mid-surface vertices (the demo's "sphere_radius", R_vert)
+REF = {"energy": 0.16354462442002188, "radius": 2.2543420239374674,  # size 0.2 (this test's setting)
+       "sphere_rms": 0.005996156168393937}
+FINEST = {"energy": 0.1635443878834903, "radius": 2.258009130799827}  # size 0.07, the finest P3 run
+SHEET2D_FREE = {"radius": 2.2541}  # 2D free-thickness model, lifted Hessian, size 0.05 (R_vert; 0.035: 2.2516)
