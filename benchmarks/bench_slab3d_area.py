@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 OUT = Path(os.environ.get("NEMABLEND_AREA_BENCH", ROOT / "benchmarks" / "results" / "slab3d_area"))
 DEFAULTS = {"h": 0.01, "size": 0.1, "layers": 2, "degree": 3, "q": 4, "qm": 0, "kappa": 1000.0,
-            "kappa_mid": 1000.0, "nx2d": 20, "L": 1.0, "tag": ""}
+            "kappa_mid": 1000.0, "nx2d": 20, "L": 1.0, "model": "area", "tag": ""}
 WINDOW = (0.2, 0.8, 0.2, 0.8)
 F1_PAPER, F1_FREE = 5.464101615137754, 5.451361778496420
 
@@ -62,22 +62,43 @@ def run(cfg: dict) -> dict:
     comm = MPI.COMM_WORLD
     h, L = cfg["h"], cfg["L"]
     t0 = time.perf_counter()
-    P2, rec2 = sheet2d_paper_ribbon(L, h, 0.5, 1.0, int(cfg["nx2d"]), int(cfg["nx2d"]), comm=comm)
-    sh2 = shape_diagnostics(P2)
-    rec2["R"] = sh2["midsurface"]["sphere_radius"]
+    free = cfg["model"] == "free"  # control: the plain slab (det F = 1 only) vs the 2D free-thickness model
+    P2, rec2 = sheet2d_paper_ribbon(L, h, 0.5, 1.0, int(cfg["nx2d"]), int(cfg["nx2d"]), comm=comm,
+                                    model="blended-free" if free else "blended")
+    try:
+        rec2["R"] = shape_diagnostics(P2)["midsurface"]["sphere_radius"]
+    except ValueError:  # flat (h above the segment's critical thickness): no finite sphere
+        rec2["R"] = float("inf")
     rec2["window"] = sheet_window_energy(P2, WINDOW)
     t2d = time.perf_counter() - t0
     opts = AreaSlabOptions(h=h, degree=int(cfg["degree"]), quadrature=int(cfg["q"]), kappa=cfg["kappa"],
                            kappa_mid=cfg["kappa_mid"], mid_quadrature=int(cfg["qm"]) or None, verbose=True,
                            prefix="area3d_")
     t1 = time.perf_counter()
-    prob = area_ribbon_problem(L, cfg["size"], int(cfg["layers"]), opts, comm=comm)
+    if free:
+        from solver.slab3d import SlabOptions, ribbon_problem
+
+        fo = {k: getattr(opts, k) for k in ("h", "degree", "quadrature", "kappa", "verbose")}
+        prob = ribbon_problem(L, cfg["size"], int(cfg["layers"]), SlabOptions(**fo, prefix="free3d_"), comm=comm)
+        prob.kappa_mid = dolfinx_constant(prob, 1.0)  # a dummy: the plain slab has no mid-surface term
+        prob.mid_residual = lambda: {"facet_mean_max": float("nan"), "area_ratio": float("nan")}
+    else:
+        prob = area_ribbon_problem(L, cfg["size"], int(cfg["layers"]), opts, comm=comm)
     t_setup = time.perf_counter() - t1
     t1 = time.perf_counter()
     lift = prob.start_from_sheet(P2.y)
     res = prob.solve_step("area3d")
     t_solve = time.perf_counter() - t1
     neg10, null10 = prob.inertia(10.0)
+    # which penalty's 10x makes pivots negative (both are pointwise penalties whose g·g'' term is indefinite)
+    k0 = float(prob.kappa_mid.value)
+    prob.kappa_mid.value = 10 * k0
+    neg10_mid = prob.newton.inertia()[0]
+    prob.kappa_mid.value = k0
+    k0 = float(prob.kappa.value)
+    prob.kappa.value = 10 * k0
+    neg10_bulk = prob.newton.inertia()[0]
+    prob.kappa.value = k0
     d, ref, deff = prob.diagnostics(samples=np.array([[0.5, 0.5], [0.5, 0.25], [0.5, 0.75]]))
     ew, aw = slab_window_energy(prob, WINDOW)
     # distance 3D – 2D after rigid alignment (3D mid-surface vertices; the 2D surface evaluated there)
@@ -89,6 +110,7 @@ def run(cfg: dict) -> dict:
     out = {**cfg, "dofs": d["dofs"], "newton_iterations": res.iterations, "al_outer": prob.al_iterations,
            "stable": bool(res.stable), "negative_eigenvalues": res.negative_eigenvalues,
            "negative_eigenvalues_10kappa": neg10, "null_10kappa": null10,
+           "negative_eigenvalues_10kappa_mid_only": neg10_mid, "negative_eigenvalues_10kappa_bulk_only": neg10_bulk,
            "wall_2d": t2d, "wall_setup_3d": t_setup, "wall_solve_3d": t_solve, "lift": lift,
            "E3d": E3, "E3d_per_area": E3 / A, "area": A,
            "E2d_paper_per_area": e2["total"] / A, "E2d_paper_bending_per_area": e2["bending"] / A,
@@ -98,7 +120,7 @@ def run(cfg: dict) -> dict:
            "sphere_rms_3d": d["midsurface"]["sphere_rms"],
            "dist_3d_2d_rms": al["rms"], "dist_3d_2d_max": al["max"],
            "det_F": d["det_F"], "constraint_residual": d["constraint_residual"],
-           "mid_constraint": d["mid_constraint"], "support_reaction_max": d["support_reaction_max"],
+           "mid_constraint": d.get("mid_constraint", prob.mid_residual()), "support_reaction_max": d["support_reaction_max"],
            "thickness_profiles": [{k: p[k] for k in ("x", "y", "thickness_stretch", "phi_prime0")}
                                   for p in d["thickness_profiles"]],
            "committed_paper": committed("2d-blended", h), "committed_free": committed("2d-blended-free", h),
@@ -106,6 +128,12 @@ def run(cfg: dict) -> dict:
     P2.destroy()
     prob.destroy()
     return out
+
+
+def dolfinx_constant(prob, v: float):
+    import dolfinx.fem
+
+    return dolfinx.fem.Constant(prob.msh, np.float64(v))
 
 
 def parse(items: list[str]) -> dict:
@@ -125,31 +153,40 @@ def fmt(x, p=4):
 def report() -> str:
     rows = [json.loads(l) for l in (OUT / "points.jsonl").read_text().splitlines() if l.strip()]
     lines = ["# 3D area-preserving slab vs the paper's 2D model (segment L = 1, s0 = 1/2, s = 1)", "",
-             "ΔE = E/A(3D area-preserving) − E/A(2D paper model, same run); B = h³∫f₃/A (2D bending part); "
-             "core = the window [0.2, 0.8]²; free = committed 2D free-thickness point of the h-study.", "",
-             "| h | size | qm | κ_mid | dofs u | its (AL) | wall 3D s | E/A 3D | E/A 2D paper | ΔE | ΔE/B | ΔE/h² | core ΔE | core ΔE/B | "
-             "E3D − free − hΔf₁ | R 3D | R 2D | dist rms | max mean|g| | max|J−1| | area ratio | stable (10κ) |",
-             "|" + "---|" * 22]
-    for r in sorted(rows, key=lambda r: (-r["h"], -r["size"], r["qm"], r["kappa_mid"])):
+             "Rows `area`: the 3D slab with det C_mid = 1 against the paper's 2D model (\"blended\"); rows `free` "
+             "(control): the plain 3D slab (det F = 1 only, same mesh, 2 layers) against the 2D free-thickness "
+             "model. ΔE = E/A(3D) − E/A(2D, same run); B = h³∫f₃/A (the 2D bending part); core = the window "
+             "[0.2, 0.8]² (energy per area of the cells inside it, same window in 2D and 3D); "
+             "E3D − free − hΔf₁: against the committed 2D free-thickness point of the h-study; "
+             "neg. pivots at 10κ: both penalties ×10 (mid only / bulk only).", "",
+             "| model | h | size | mid rule | κ_mid | dofs u | its (AL) | wall 3D s | E/A 3D | E/A 2D | ΔE | ΔE/h² | ΔE/B | "
+             "core ΔE | core ΔE/B | E3D − free − hΔf₁ | R 3D | R 2D | dist rms | max mean g | max J−1 | "
+             "area ratio | neg. pivots (κ; 10κ: both, mid, bulk) |",
+             "|" + "---|" * 23]
+    for r in sorted(rows, key=lambda r: (r.get("model", "area"), -r["h"], -r["size"], r["qm"], r["kappa_mid"])):
         h = r["h"]
+        model = r.get("model", "area")
         dE = r["E3d_per_area"] - r["E2d_paper_per_area"]
         B = r["E2d_paper_bending_per_area"]
         ew, aw = r["window_3d"]
         e2w, a2w = r["window_2d"]
-        # the 2D bending part inside the window is not stored separately; use the total-area ratio for the scale
         cdE = ew / aw - e2w / a2w
         fr = r.get("committed_free")
-        dfree = (r["E3d_per_area"] - fr["per_area"] - h * (F1_PAPER - F1_FREE)) if fr else None
-        lines.append(" | ".join(["", fmt(h), fmt(r["size"], 3), str(r["qm"] or r["q"]), fmt(r["kappa_mid"]),
+        dfree = (r["E3d_per_area"] - fr["per_area"] - h * (F1_PAPER - F1_FREE)) if fr and model == "area" else None
+        rel = (lambda x: fmt(x / B, 3)) if B > 1e-12 else (lambda x: "– (flat)")
+        mc = r["mid_constraint"]
+        piv = (f"{r['negative_eigenvalues']}; {r['negative_eigenvalues_10kappa']}, "
+               f"{r.get('negative_eigenvalues_10kappa_mid_only', '–')}, {r.get('negative_eigenvalues_10kappa_bulk_only', '–')}")
+        lines.append(" | ".join(["", model, fmt(h), fmt(r["size"], 3), "centroid" if r["qm"] == 1 else f"mean (q={r['qm'] or r['q']})",
+                                 fmt(r["kappa_mid"]) if model == "area" else "–",
                                  str(r["dofs"]["u"]), f"{r['newton_iterations']} ({r['al_outer']})",
                                  fmt(r["wall_solve_3d"], 3), f"{r['E3d_per_area']:.10f}",
-                                 f"{r['E2d_paper_per_area']:.10f}", f"{dE:.3e}", fmt(dE / B if B > 1e-15 else None, 3),
-                                 fmt(dE / h ** 2, 3), f"{cdE:.3e}", fmt(cdE / B if B > 1e-15 else None, 3),
-                                 fmt(dfree, 3), fmt(r["R3d"]), fmt(r["R2d_paper"]), fmt(r["dist_3d_2d_rms"], 3),
-                                 f"{r['mid_constraint']['facet_mean_max']:.1e}",
+                                 f"{r['E2d_paper_per_area']:.10f}", f"{dE:.3e}", fmt(dE / h ** 2, 3), rel(dE),
+                                 f"{cdE:.3e}", rel(cdE), fmt(dfree, 3), fmt(r["R3d"]), fmt(r["R2d_paper"]),
+                                 fmt(r["dist_3d_2d_rms"], 3),
+                                 "–" if model != "area" else f"{mc['facet_mean_max']:.1e}",
                                  f"{r['constraint_residual']['centroid_max']:.1e}",
-                                 f"{r['mid_constraint']['area_ratio']:.8f}",
-                                 f"{r['stable']} ({r['negative_eigenvalues_10kappa']})", ""]).strip())
+                                 "–" if model != "area" else f"{mc['area_ratio']:.10f}", piv, ""]).strip())
     return "\n".join(lines) + "\n"
 
 
