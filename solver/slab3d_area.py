@@ -119,8 +119,12 @@ class AreaSlabProblem(SlabProblem):
         self._on_mid = self._facetarea.array > 0  # owned cells with a face on ζ = 0
         one = dolfinx.fem.Constant(msh, np.float64(1.0))
         self._mid_area = assemble_scalar(compat.form(one * dS), self.comm)  # = |S|
-        self._gsq = compat.form(g ** 2 * dS)
-        self._Jmid = compat.form(areaforms.midsurface_area_stretch(self.u) * dS)
+        # diagnostics with a fixed rich rule (degree 8: det C_mid of P3 is of degree 8), independent of the
+        # constraint's rule: with the 1-point rule the constrained quantity says nothing about the true area
+        dS8 = ufl.Measure("dS", domain=msh, subdomain_data=self.md.facet_tags,
+                          metadata={"quadrature_degree": 8})(self.md.names["mid"])
+        self._gsq = compat.form(g ** 2 * dS8)
+        self._Jmid = compat.form(areaforms.midsurface_area_stretch(self.u) * dS8)
         self._mid_term = compat.form(mid)
         s_rho = float(rho(o.s0, o.s))
         self.mu.x.array[:] = s_rho ** -0.5 - 1.0  # the homogeneous surface tension (module doc)
