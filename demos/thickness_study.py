@@ -5,7 +5,10 @@ approaches the 2D reduced theories as the half-thickness h shrinks — and *whic
 approaches — for the paper's sphere ribbon (director m(y) = (√(1−y²), y), s₀ = 1/2 → s = 1).
 At every h, on the same reference domain S and with the same director, it solves
 
-* the 3D slab (``solver/slab3d.py``),
+* the 3D slab (``solver/slab3d.py``): P3 tetrahedra (q = 4; AL on the cell mean of J plus the
+  pointwise penalty ½κ(J − 1)², κ = 10³), in-plane size 0.7√(hR) (cap 0.125), 1 layer, started from
+  the lifted 2D free-thickness solution (``--p2-legacy``: the first study's P2 tetrahedra, which
+  lock in bending; ``--degree3d/--quadrature3d/--start3d/--size-factor`` set each field),
 * the paper's area-preserving blended model h f₁ + h³ f₃ with det C = 1 (``2d-blended``),
 * the free-thickness blended model (J = √det C free, the thickness 2h/J; ``2d-blended-free``),
 * stretching only, h f₁ with det C = 1 (``2d-stretch``),
@@ -26,6 +29,10 @@ certificate), in 3D and in the 2D models.
 the scene is invariant along x, so the segment curves into the same sphere-like zone, but its free
 ends (x = 0, L) relax over a length ~√(hR); both 3D and 2D are solved on the same segment, so the
 comparison is like for like. ``--segment-check H`` solves one h also on the full ribbon.
+
+**Discretisation error.** At h = 0.01 and 0.0035 the 3D point is re-solved with the in-plane
+size ×0.7, with 2 layers, and with κ ×10, and the free-thickness 2D point with 1.5× the cells; the
+tables set each change beside the 3D–2D difference it must resolve.
 
 **Resumable.** Every finished point is ``OUT/points/<model>_h<h>/`` (summary.json, midsurface.csv);
 a rerun skips it. Outputs: ``OUT/tables.md``, ``OUT/results.json``, ``OUT/*.png``.

@@ -127,7 +127,7 @@ class StudyConfig:
     refine_hs: Sequence[float] | None = (0.01, 0.0035)
     refine_kappa_factor: float | None = 10.0
     critical: bool = True
-    crit_bracket: tuple = (0.003, 0.03)
+    crit_bracket: tuple = (0.01, 0.03)
     crit_rtol: float = 0.05
     crit_size: float = 0.1
     crit_layers: int = 2
@@ -668,6 +668,26 @@ def run_study(out: str | Path, cfg: StudyConfig, comm=MPI.COMM_WORLD, analyse_on
 
 
 # ====================================================================== analysis (rank 0)
+_MIRROR = np.array([1.0, 1.0, -1.0])
+
+
+def _distance(ref_a: np.ndarray, X_a: np.ndarray, ref_b: np.ndarray, X_b: np.ndarray) -> float:
+    """rms distance of two mid-surfaces after rigid alignment, up to the mirror x₃ → −x₃.
+
+    The mirror image of a state is an equivalent state (the director is planar and uniform through
+    the thickness, so the energy is invariant under x₃ → −x₃), and a proper rigid motion cannot map a
+    cap curving up onto one curving down: near the transition (h = 0.014) the 3D and 2D solves end
+    in mirror-image states."""
+    return min(surface_distance(ref_a, X_a, ref_b, X_b)["rms"], surface_distance(ref_a, X_a * _MIRROR, ref_b, X_b)["rms"])
+
+
+def _align_rms(X: np.ndarray, target: np.ndarray) -> float:
+    """rms after rigid alignment of X onto target, up to the mirror x₃ → −x₃ (see :func:`_distance`)."""
+    from solver.diagnostics import rigid_align
+
+    return min(rigid_align(X, target)["rms"], rigid_align(X * _MIRROR, target)["rms"])
+
+
 def _grid_radius(ref: np.ndarray, X: np.ndarray, L: float, n: int = 41) -> float | None:
     """Radius of the sphere fitted to a surface sampled on a common n×n grid of S = [0, L]×[0, 1].
 
@@ -756,6 +776,8 @@ def analyse(out: Path, cfg: StudyConfig, specs: dict | None = None) -> dict:
         if pts.get("3d"):
             row["3d excess"] = e["3d"] - h * f1["free"]
             row["3d excess / h^3 f3"] = row["3d excess"] / (h ** 3 * f3["free"])
+        if pts.get("2d-blended-free"):  # the free model's bending + edge energy on the segment
+            row["free excess / h^3 f3"] = (e["2d-blended-free"] - h * f1["free"]) / (h ** 3 * f3["free"])
         rows_e.append(row)
         # (b) distances
         drow = {"h": h}
@@ -764,16 +786,14 @@ def analyse(out: Path, cfg: StudyConfig, specs: dict | None = None) -> dict:
             for m in MODELS_2D:
                 if pts.get(m):
                     r2, X2 = mid(point_key(m, h))
-                    drow[f"3d-{m} rms"] = surface_distance(r3, X3, r2, X2)["rms"]
+                    drow[f"3d-{m} rms"] = _distance(r3, X3, r2, X2)
             for k, rib in ribs.items():
-                al = __import__("solver.diagnostics", fromlist=["rigid_align"]).rigid_align(X3, rib.shape(r3[:, 0], r3[:, 1]))
-                drow[f"3d-sphere {k} rms"] = al["rms"]
+                drow[f"3d-sphere {k} rms"] = _align_rms(X3, rib.shape(r3[:, 0], r3[:, 1]))
         for m in MODELS_2D:
             if pts.get(m):
                 r2, X2 = mid(point_key(m, h))
                 rib = ribs["free"] if m.endswith("free") else ribs["paper"]
-                from solver.diagnostics import rigid_align
-                drow[f"{m}-own sphere rms"] = rigid_align(X2, rib.shape(r2[:, 0], r2[:, 1]))["rms"]
+                drow[f"{m}-own sphere rms"] = _align_rms(X2, rib.shape(r2[:, 0], r2[:, 1]))
         rows_d.append(drow)
         # (e) radii
         rrow = {"h": h}
@@ -838,9 +858,10 @@ def analyse(out: Path, cfg: StudyConfig, specs: dict | None = None) -> dict:
     ser = {}
     for m, key in (("3d", "free"), ("2d-blended", "paper"), ("2d-blended-free", "free")):
         if m in cfg.models:
-            ser[f"R {m} - R0 ({key})"] = (hh, [(r.get(f"R {m}") or np.nan) - ribs[key].R for r in rows_r])
+            ser[f"Rg {m} - R0 ({key})"] = (hh, [(r.get(f"Rg {m}") or np.nan) - ribs[key].R for r in rows_r])
     if ser:
-        slopes["radius"] = loglog_plot(out / "radius.png", ser, "h", "R(h) - R(h->0)", "(e) sphere radius")
+        slopes["radius"] = loglog_plot(out / "radius.png", ser, "h", "R(h) - R(h->0)",
+                                       "(e) sphere radius (fit on a common 41x41 grid of S)")
         figs["radius"] = "radius.png"
     res["slopes"] = slopes
     res["figures"] = figs
@@ -905,7 +926,7 @@ def _refinement(store: PointStore, cfg: StudyConfig, h: float, rows_e: list | No
     if store.done(point_key("3d", h)) and store.done(point_key("2d-blended-free", h)):
         r3, X3 = read_midsurface(store.folder(point_key("3d", h)) / "midsurface.csv")
         r2, X2 = read_midsurface(store.folder(point_key("2d-blended-free", h)) / "midsurface.csv")
-        dist = surface_distance(r3, X3, r2, X2)["rms"]
+        dist = _distance(r3, X3, r2, X2)
     labels = {"fine": f"in-plane x{cfg.refine_factor:g}", "layers": "layers +1",
               "kappa": f"kappa x{cfg.refine_kappa_factor:g}" if cfg.refine_kappa_factor else "kappa"}
     for m, variant in [(m, v) for m in cfg.models for v in ("fine", "layers", "kappa")]:
@@ -919,25 +940,34 @@ def _refinement(store: PointStore, cfg: StudyConfig, h: float, rows_e: list | No
                "E/A coarse": pa["energy"]["per_area"], "E/A fine": pb["energy"]["per_area"],
                "dE/A": abs(pa["energy"]["per_area"] - pb["energy"]["per_area"]),
                "R coarse": pa["midsurface"].get("sphere_radius"), "R fine": pb["midsurface"].get("sphere_radius")}
-        if row["R coarse"] and row["R fine"]:
-            row["dR"] = abs(row["R coarse"] - row["R fine"])
         ra, Xa = read_midsurface(store.folder(a) / "midsurface.csv")
         rb, Xb = read_midsurface(store.folder(b) / "midsurface.csv")
-        row["surface rms coarse-fine"] = surface_distance(ra, Xa, rb, Xb)["rms"]
+        row["Rg coarse"], row["Rg fine"] = _grid_radius(ra, Xa, cfg.L), _grid_radius(rb, Xb, cfg.L)
+        if row["Rg coarse"] and row["Rg fine"]:
+            row["dRg"] = abs(row["Rg coarse"] - row["Rg fine"])
+        row["surface rms coarse-fine"] = _distance(ra, Xa, rb, Xb)
         if m == "3d":
             if pa.get("thickness_profiles") and pb.get("thickness_profiles"):
                 row["dphi'(0)"] = max(abs(u["phi_prime0"] - v["phi_prime0"]) for u, v in
                                       zip(pa["thickness_profiles"], pb["thickness_profiles"]))
-            eff = {"|E3d-Efree|/A": abs(e_row.get("3d - 2d-blended-free", np.nan)),
-                   "|E3d-Epaper|/A": abs(e_row.get("3d - 2d-blended", np.nan)),
-                   "|R3d-Rfree|": abs((r_row.get("R 3d") or np.nan) - (r_row.get("R 2d-blended-free") or np.nan)),
+            eff = {"abs(E3d-Efree)/A": abs(e_row.get("3d - 2d-blended-free", np.nan)),
+                   "abs(E3d-Epaper)/A": abs(e_row.get("3d - 2d-blended", np.nan)),
+                   "abs(Rg3d-Rgfree)": abs((r_row.get("Rg 3d") or np.nan) - (r_row.get("Rg 2d-blended-free") or np.nan)),
                    "rms 3d-free": dist if dist is not None else np.nan}
             row.update(eff)
-            row["dE/|E3d-Efree|"] = row["dE/A"] / eff["|E3d-Efree|/A"]
-            row["dE/|E3d-Epaper|"] = row["dE/A"] / eff["|E3d-Epaper|/A"]
-            if "dR" in row:
-                row["dR/|R3d-Rfree|"] = row["dR"] / eff["|R3d-Rfree|"]
+            row["dE/abs(E3d-Efree)"] = row["dE/A"] / eff["abs(E3d-Efree)/A"]
+            row["dE/abs(E3d-Epaper)"] = row["dE/A"] / eff["abs(E3d-Epaper)/A"]
+            if "dRg" in row:
+                row["dRg/abs(Rg3d-Rgfree)"] = row["dRg"] / eff["abs(Rg3d-Rgfree)"]
             row["dsurf/rms 3d-free"] = row["surface rms coarse-fine"] / eff["rms 3d-free"]
+            kf = point_key("2d-blended-free", h, "fine")
+            if variant == "fine" and store.done(kf):  # the difference with both sides refined
+                pf = store.load(kf)
+                row["E3d-Efree both refined"] = pb["energy"]["per_area"] - pf["energy"]["per_area"]
+                rb2, Xb2 = read_midsurface(store.folder(kf) / "midsurface.csv")
+                row["rms 3d-free both refined"] = _distance(rb, Xb, rb2, Xb2)
+                row["Rg 3d fine"] = _grid_radius(rb, Xb, cfg.L)
+                row["Rg free fine"] = _grid_radius(rb2, Xb2, cfg.L)
         rows.append(row)
     return rows
 
@@ -982,15 +1012,20 @@ def write_tables(out: Path, res: dict, cfg: StudyConfig) -> str:
                 lines.append(f"- {fig}: {lab}: {v:.3f}" if v is not None and np.isfinite(v) else f"- {fig}: {lab}: n/a")
         md.append("\n".join(lines) + "\n")
     if res["refinement"]:
-        cols = ["model", "refined", "h", "dofs coarse", "dofs fine", "E/A coarse", "E/A fine", "dE/A", "R coarse",
-                "R fine", "dR", "surface rms coarse-fine", "dphi'(0)"]
+        cols = ["model", "refined", "h", "dofs coarse", "dofs fine", "E/A coarse", "E/A fine", "dE/A", "Rg coarse",
+                "Rg fine", "dRg", "R coarse", "R fine", "surface rms coarse-fine", "dphi'(0)"]
         md.append("## refinement (discretisation error)\n\n" + markdown_table(res["refinement"], cols))
         rows3 = [r for r in res["refinement"] if r["model"] == "3d"]
         if rows3:
-            cols = ["refined", "h", "dE/A", "|E3d-Efree|/A", "dE/|E3d-Efree|", "|E3d-Epaper|/A", "dE/|E3d-Epaper|", "dR",
-                    "|R3d-Rfree|", "dR/|R3d-Rfree|", "surface rms coarse-fine", "rms 3d-free", "dsurf/rms 3d-free"]
+            cols = ["refined", "h", "dE/A", "abs(E3d-Efree)/A", "dE/abs(E3d-Efree)", "abs(E3d-Epaper)/A", "dE/abs(E3d-Epaper)", "dRg",
+                    "abs(Rg3d-Rgfree)", "dRg/abs(Rg3d-Rgfree)", "surface rms coarse-fine", "rms 3d-free", "dsurf/rms 3d-free"]
             md.append("## 3D discretisation error against the 3D–2D differences it must resolve (ratio < 1: resolved)\n\n"
                       + markdown_table(rows3, cols))
+            rowsb = [r for r in rows3 if "E3d-Efree both refined" in r]
+            if rowsb:
+                md.append("## 3D − free 2D with both sides refined (in-plane 3D ×0.7, 2D cells ×1.5)\n\n" + markdown_table(
+                    rowsb, ["h", "abs(E3d-Efree)/A", "E3d-Efree both refined", "rms 3d-free", "rms 3d-free both refined",
+                            "Rg 3d fine", "Rg free fine"]))
     if res["critical"]:
         rows = [{"model": m, "h_c": v["h_critical"], "bracket": v["bracket"], "mesh": v["mesh"], "dofs": v.get("dofs")}
                 for m, v in res["critical"].items()]
