@@ -78,6 +78,9 @@ class NewtonOptions:
     min_step: float = 1e-8
     expected_negative: int = 0  #: negative pivots a minimiser's Hessian has (0; >0 for KKT systems)
     max_step_norm: float | None = None  #: cap on ‖δu‖∞ (trust-region-like safeguard), None: off
+    #: converged at the round-off floor: residual ≤ 1e3·atol, and over this many steps it fell < 2× with the
+    #: energy unchanged to 1e-13 relative (see InertiaNewton._stagnated)
+    stall_its: int = 3
     escape_saddles: bool = True  #: leave a converged unstable state along a negative-curvature direction
     max_escapes: int = 5
     escape_size: float = 1e-2  #: first trial size of the escape step (‖δu‖∞, in the units of u)
@@ -496,8 +499,11 @@ class InertiaNewton:
                 print0(f"  [{label or 'newton'}] it {it:3d}  E = {E:.12e}  |R| = {rnorm:.3e}  "
                        f"shift = {shifts[-1]:.1e}  step = {step:.3g}", comm=self.comm)
             alpha = alpha * o.shift_decrease if alpha > o.shift0 else 0.0
-            if dnorm <= o.stol * (1.0 + self.x.norm()) and rnorm <= 1e3 * max(o.atol, o.rtol * r0):
+            small = rnorm <= 1e3 * max(o.atol, o.rtol * r0)
+            if dnorm <= o.stol * (1.0 + self.x.norm()) and small:
                 done, reason = 1, "step"
+            elif small and self._stagnated(history):
+                done, reason = 1, "round-off floor"
         # --- stability certificate at the final state (unshifted Hessian, computed above)
         if not converged:
             neg, null = None, None
@@ -513,6 +519,24 @@ class InertiaNewton:
                    f"E = {E:.12e}, inertia: {neg} negative / {null} null pivots "
                    f"({'stable' if stable else 'NOT a strict minimum'})", comm=self.comm)
         return res
+
+    def _stagnated(self, history: list[dict]) -> bool:
+        """The residual sits at its round-off floor: over the last ``stall_its`` accepted steps it fell
+        by less than 2× and the energy did not change beyond round-off.
+
+        Measured on P3 slabs at h ≤ 0.01 (docs/solver3d.md, "Newton at the round-off floor"): the residual
+        stalls at ≈ 5e-12 while atol = newton_atol·h·|S| is 1.5e-12 at h = 0.005, and the Newton took
+        tens of steps of round-off size per AL loop. Only used once the residual is small
+        (≤ 1e3·atol), so it never stops a Newton that is still far from a critical point.
+        """
+        k = self.opts.stall_its
+        steps = [h for h in history if h["step"] > 0]
+        if len(steps) <= k:
+            return False
+        last, ref = steps[-k:], steps[-k - 1]
+        e_scale = 1e-13 * max(abs(ref["energy"]), 1.0)
+        return (min(h["residual"] for h in last) > 0.5 * ref["residual"]
+                and max(abs(h["energy"] - ref["energy"]) for h in last) <= e_scale)
 
     def destroy(self) -> None:
         """Free the PETSc objects (collective)."""

@@ -123,3 +123,22 @@ def test_escape_branch_is_partition_independent():
     assert abs(abs(proj) - abs(a[0, 0]) / 4) < 1e-3 * abs(a[0, 0]) / 4, (proj, a[0, 0] / 4)
     assert np.sign(proj) == -1.0, "the escape branch changed with the partition or the seed"
     newton.destroy()
+
+
+def test_converges_at_the_round_off_floor_instead_of_iterating_on_it():
+    """atol below the residual's round-off floor (≈ 3e-14 here; P3 slabs at h = 0.005: atol 1.5e-12 against a
+    floor of 5e-12, docs/solver3d.md): the Newton must stop once the residual stalls there with the energy
+    unchanged, not take round-off steps until max_it. With the step test off (stol = 0) the code before
+    this criterion ran to max_it and raised. Reference: the same problem solved to the default atol."""
+    u, E, bcs = make_problem(24, perturb=1e-3)
+    ref = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix="test_floor_ref_", verbose=False)).solve("ref")
+    u.interpolate(lambda x: 1e-3 * np.sin(np.pi * x[0]) * np.sin(np.pi * x[1]) * (1 + 0.3 * x[0]))
+    opts = NewtonOptions(prefix="test_floor_", verbose=False, atol=1e-16, rtol=0.0, stol=0.0, max_it=60)
+    newton = InertiaNewton(E, u, bcs, options=opts)
+    res = newton.solve("floor")
+    assert res.converged and res.reason == "round-off floor" and res.stable
+    # the quadratic phase reaches the floor at the iteration the default atol stops (measured 13 of 16)
+    assert res.iterations <= ref.iterations + opts.stall_its + 1, (res.iterations, ref.iterations)
+    assert res.residual_norm < 1e-12
+    assert abs(res.energy - ref.energy) < 1e-13 * abs(ref.energy)
+    newton.destroy()
