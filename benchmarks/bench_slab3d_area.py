@@ -177,7 +177,7 @@ def report() -> str:
         mc = r["mid_constraint"]
         piv = (f"{r['negative_eigenvalues']}; {r['negative_eigenvalues_10kappa']}, "
                f"{r.get('negative_eigenvalues_10kappa_mid_only', '–')}, {r.get('negative_eigenvalues_10kappa_bulk_only', '–')}")
-        lines.append(" | ".join(["", model, fmt(h), fmt(r["size"], 3), "centroid" if r["qm"] == 1 else f"mean (q={r['qm'] or r['q']})",
+        lines.append(" | ".join(["", model, fmt(h), fmt(r["size"], 3), ("–" if model != "area" else "centroid" if r["qm"] == 1 else f"mean (q={r['qm'] or r['q']})"),
                                  fmt(r["kappa_mid"]) if model == "area" else "–",
                                  str(r["dofs"]["u"]), f"{r['newton_iterations']} ({r['al_outer']})",
                                  fmt(r["wall_solve_3d"], 3), f"{r['E3d_per_area']:.10f}",
