@@ -18,6 +18,7 @@ A JSON line per run is appended to ``benchmarks/results/slab3d_area/points.jsonl
 writes ``report.md`` (tables).
 
     .venv/bookworm/bin/python benchmarks/bench_slab3d_area.py --run h=0.01 size=0.1
+    .venv/bookworm/bin/python benchmarks/bench_slab3d_area.py --edge     # edge-layer coefficients (patch)
     .venv/bookworm/bin/python benchmarks/bench_slab3d_area.py --report
 """
 from __future__ import annotations
@@ -130,6 +131,37 @@ def run(cfg: dict) -> dict:
     return out
 
 
+def edge_coefficients(size: float = 0.25, h: float = 0.1, degree: int = 2) -> dict:
+    """The edge-layer energy of the flat constrained patch (uniform director; the 2D model is exact there).
+
+    (E₃D − h f₁_paper|S|)/h² on the unit square (θ = 0.3) and on the 2×1 rectangle with m along x and
+    along y; the two rectangle values give the coefficients per unit edge length with m along (c_t) and
+    across (c_n) the edge: 4c_t + 2c_n and 2c_t + 4c_n.
+    """
+    import meshes
+    from forms.energies import AREA_PRESERVING, min_stretching_density
+    from solver.slab3d_area import AreaSlabOptions, AreaSlabProblem
+
+    f1p = float(min_stretching_density(0.5, 1.0, AREA_PRESERVING))
+    out = {"size": size, "h": h, "degree": degree, "runs": []}
+    for L, th in ((1.0, 0.3), (2.0, 0.0), (2.0, np.pi / 2)):
+        md = meshes.slab_3d(meshes.rectangle_triangulation(L, 1.0, size), layers=2, h=1.0)
+        p = AreaSlabProblem(md, th, AreaSlabOptions(s0=0.5, s=1.0, h=h, degree=degree, quadrature=None, verbose=False,
+                                                    prefix=f"edge{int(L)}{int(100 * th)}_"))
+        p.start_flat()
+        p.mu.x.array[:] = 0.0
+        st = p.continuation_s(1.0, step=0.25)
+        E = p.energy()
+        out["runs"].append({"L": L, "theta": th, "energy": E, "coef_per_area_h2": (E - h * f1p * L) / h ** 2,
+                            "stable": bool(st[-1].stable), "mid": p.mid_residual()})
+        p.destroy()
+    a0, a90 = out["runs"][1]["coef_per_area_h2"], out["runs"][2]["coef_per_area_h2"]
+    ct, cn = np.linalg.solve([[4.0, 2.0], [2.0, 4.0]], [a0, a90])
+    out["c_tangent"], out["c_normal"] = float(ct), float(cn)
+    out["ribbon_segment_prediction"] = float(2 * (ct + cn))  # y = 0: tangent, y = 1: normal, ends: a mix
+    return out
+
+
 def dolfinx_constant(prob, v: float):
     import dolfinx.fem
 
@@ -194,6 +226,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", nargs="*", help="key=value overrides of " + json.dumps(DEFAULTS))
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--edge", action="store_true", help="edge-layer coefficients of the flat patch (edge.json)")
     a = ap.parse_args()
     if a.run is not None:
         from mpi4py import MPI
@@ -206,6 +239,11 @@ def main() -> None:
                 f.write(json.dumps(out, default=float) + "\n")
             print(json.dumps({k: out[k] for k in ("h", "size", "E3d_per_area", "E2d_paper_per_area", "R3d",
                                                    "R2d_paper", "dist_3d_2d_rms", "newton_iterations")}))
+    if a.edge:
+        out = edge_coefficients()
+        OUT.mkdir(parents=True, exist_ok=True)
+        (OUT / "edge.json").write_text(json.dumps(out, indent=1, default=float))
+        print(json.dumps({k: out[k] for k in ("c_tangent", "c_normal", "ribbon_segment_prediction")}))
     if a.report:
         txt = report()
         (OUT / "report.md").write_text(txt)
