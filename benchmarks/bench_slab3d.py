@@ -26,8 +26,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "slab3d_bench.jsonl"
+#: ``degree`` 2 is the value of every record written before the P3 rows (records without the key are P2);
+#: ``size2d`` is the 2D mesh size of the lift2d start
 DEFAULTS = {"h": 0.01, "L": 3.0, "size": 0.1, "layers": 1, "q": 2, "inc": "al", "kappa": 1000.0, "start": "sphere",
-            "mirror": 1}
+            "mirror": 1, "degree": 2, "size2d": 0.07}
 
 #: named suites (each entry one process; keep each run < 5 min on a shared 2-core machine)
 SUITES = {
@@ -38,6 +40,13 @@ SUITES = {
     "starts": [{"start": "flat"}],
     "h005": [{"h": 0.005, "size": s} for s in (0.07, 0.05)],
 }
+#: P3 (the default discretisation): in-plane size, quadrature, layers, κ (the cell-mean AL's pointwise
+#: penalty is κ-dependent) and start, all from the lift2d start unless stated
+_P3 = {"degree": 3, "q": 4, "start": "lift2d"}
+SUITES["p3"] = ([{**_P3, "size": s} for s in (0.2, 0.14, 0.1)]
+                + [{**_P3, "size": 0.14, "q": q} for q in (3, 5)]
+                + [{**_P3, "size": 0.14, "layers": 2}, {**_P3, "size": 0.14, "kappa": 1e4},
+                   {**_P3, "size": 0.14, "kappa": 300.0}, {**_P3, "size": 0.14, "start": "sphere"}])
 
 
 def run_one(cfg: dict) -> dict:
@@ -49,11 +58,11 @@ def run_one(cfg: dict) -> dict:
 
     c = {**DEFAULTS, **cfg}
     t0 = time.perf_counter()
-    opts = SlabOptions(h=c["h"], quadrature=int(c["q"]), incompressibility=c["inc"], kappa=float(c["kappa"]),
-                       verbose=False, prefix="bench_")
+    opts = SlabOptions(h=c["h"], degree=int(c["degree"]), quadrature=int(c["q"]), incompressibility=c["inc"],
+                       kappa=float(c["kappa"]), verbose=False, prefix="bench_")
     prob = ribbon_problem(float(c["L"]), float(c["size"]), int(c["layers"]), opts, mirror=bool(int(c["mirror"])))
     t_setup = time.perf_counter() - t0
-    run = solve_ribbon(prob, c["start"])
+    run = solve_ribbon(prob, c["start"], lift2d_size=float(c["size2d"]))
     d, _, _ = prob.diagnostics(ribbon_ends=(0.0, float(c["L"])))
     rib = SphereRibbon(0.5, 1.0, model="free-thickness")
     rec = {"config": c, "dofs": d["dofs"], "ranks": MPI.COMM_WORLD.size, "setup_s": t_setup,
@@ -79,7 +88,7 @@ def ufl_degree_report() -> str:
 
     from solver.slab3d import SlabOptions, ribbon_problem
 
-    prob = ribbon_problem(1.0, 0.5, 1, SlabOptions(verbose=False, prefix="est_"))
+    prob = ribbon_problem(1.0, 0.5, 1, SlabOptions(degree=2, verbose=False, prefix="est_"))  # P2 and P3: the same estimates
     low = lambda e: apply_derivatives(apply_algebra_lowering(e))  # noqa: E731
     v, du = ufl.TestFunction(prob.V), ufl.TrialFunction(prob.V)
     R = ufl.derivative(prob.W * ufl.dx, prob.u, v)
@@ -90,7 +99,7 @@ def ufl_degree_report() -> str:
     for k, dg in degs.items():
         npts = len(basix.make_quadrature(basix.CellType.tetrahedron, min(dg, 30))[1])
         lines.append(f"  {k:9s} degree {dg:3d} -> {npts} points per tetrahedron{' (capped at degree 30)' if dg > 30 else ''}")
-    for q in (2, 3, 4):
+    for q in (2, 3, 4, 5):
         lines.append(f"  chosen    degree {q:3d} -> {len(basix.make_quadrature(basix.CellType.tetrahedron, q)[1])} points per tetrahedron")
     prob.destroy()
     return "\n".join(lines)
@@ -104,21 +113,25 @@ def report() -> None:
     print(ufl_degree_report())
     groups: dict = {}
     for r in rows:
-        c = r["config"]
+        r["config"] = c = {**DEFAULTS, **r["config"]}
         groups.setdefault((c["L"], c["h"]), []).append(r)
     for (L, h), rs in groups.items():
-        al = [r for r in rs if r["config"]["inc"] == "al" and r["config"]["start"] == "sphere"]
-        fine = min(al or rs, key=lambda r: (r["config"]["size"], r["config"]["layers"], r["config"]["q"]))
-        print(f"\nribbon segment L = {L}, h = {h}: errors against the finest run (size {fine['config']['size']}, "
+        # the reference: the finest AL run of the highest degree (P3 when present: P2 locks, docs/solver3d.md)
+        al = [r for r in rs if r["config"]["inc"] == "al"]
+        top = max(r["config"]["degree"] for r in al or rs)
+        al = [r for r in al or rs if r["config"]["degree"] == top and r["config"]["kappa"] == 1000.0] or al or rs
+        fine = min(al, key=lambda r: (r["config"]["size"], r["config"]["layers"], -r["config"]["q"]))
+        print(f"\nribbon segment L = {L}, h = {h}: errors against the finest run (P{top}, size {fine['config']['size']}, "
               f"{fine['config']['layers']} layer(s), q {fine['config']['q']})")
-        hdr = (f"{'inc':>7} {'kappa':>7} {'mir':>3} {'layers':>6} {'size':>6} {'q':>2} {'start':>6} {'dofs':>7} {'time s':>7} "
+        hdr = (f"{'P':>2} {'inc':>7} {'kappa':>7} {'mir':>3} {'layers':>6} {'size':>6} {'q':>2} {'start':>6} {'dofs':>7} {'time s':>7} "
                f"{'its':>5} {'AL':>3} {'energy':>16} {'dE rel':>9} {'R':>8} {'dR rel':>9} {'max|J-1|c':>9}")
         print(hdr)
-        for r in sorted(rs, key=lambda r: (r["config"]["inc"], r["config"]["kappa"], r["config"]["layers"], -r["config"]["size"], r["config"]["q"])):
-            c = {**DEFAULTS, **r["config"]}
+        for r in sorted(rs, key=lambda r: (r["config"]["degree"], r["config"]["inc"], r["config"]["kappa"], r["config"]["layers"],
+                                           -r["config"]["size"], r["config"]["q"])):
+            c = r["config"]
             dE = (r["energy"] - fine["energy"]) / fine["energy"]
             dR = (r["radius"] - fine["radius"]) / fine["radius"]
-            print(f"{c['inc']:>7} {c['kappa']:>7.0e} {c['mirror']:>3} {c['layers']:>6} {c['size']:>6} {c['q']:>2} {c['start']:>6} "
+            print(f"{c['degree']:>2} {c['inc']:>7} {c['kappa']:>7.0e} {c['mirror']:>3} {c['layers']:>6} {c['size']:>6} {c['q']:>2} {c['start']:>6} "
                   f"{r['dofs']['u']:>7} {r['setup_s'] + r['solve_s']:>7.1f} {r['newton_iterations']:>5} {r['al_outer']:>3} "
                   f"{r['energy']:>16.10e} {dE:>9.1e} {r['radius']:>8.4f} {dR:>9.1e} {r['constraint_centroid_max']:>9.1e}")
 

@@ -5,7 +5,7 @@ x₃ → −x₃ of the mesh and of the start). We follow that branch (no pertur
 by continuation in s at the largest h, then in h, and read the inertia of the AL Hessian at every
 state (at κ and 10κ). Bisection in log h between a stable and an unstable state brackets h_c.
 
-    mpirun -n 2 .venv/bookworm/bin/python benchmarks/bench_slab3d_critical.py --length 10.883 --size 0.15
+    mpirun -n 2 .venv/bookworm/bin/python benchmarks/bench_slab3d_critical.py --size 0.2 --degree 3
 
 Writes ``benchmarks/results/slab3d_critical_<tag>.json`` (every state: h, negative pivots, energy).
 """
@@ -21,7 +21,7 @@ from mpi4py import MPI
 
 from forms import SphereRibbon
 from solver.mpiutils import print0
-from solver.slab3d import SlabOptions, ribbon_problem
+from solver.slab3d import SlabOptions, ribbon_problem, sheet2d_ribbon
 
 
 def main() -> None:
@@ -33,24 +33,47 @@ def main() -> None:
     ap.add_argument("--h-unstable", type=float, default=0.01, help="an h where flat is unstable")
     ap.add_argument("--rtol", type=float, default=0.02, help="relative width of the final bracket")
     ap.add_argument("--kappa", type=float, default=1000.0)
+    ap.add_argument("--degree", type=int, default=3, choices=[2, 3], help="displacement degree (P3: the default)")
+    ap.add_argument("--start", default="lift2d", choices=["lift2d", "continuation"],
+                    help="first flat state: the flat 2D free-thickness sheet at --h-stable lifted into the slab "
+                         "(default), or the reference at s0 followed by continuation in s")
+    ap.add_argument("--size2d", type=float, default=0.07, help="2D mesh size of the lift2d start")
     ap.add_argument("--tag", default="")
     a = ap.parse_args()
     rib = SphereRibbon(0.5, 1.0)
     L = a.length or rib.ell
     t0 = time.perf_counter()
-    prob = ribbon_problem(L, a.size, a.layers, SlabOptions(h=a.h_stable, kappa=a.kappa, perturbation=0.0,
-                                                            verbose=False, prefix="crit_"))
-    print0(f"ribbon {L:.4g} x 1, size {a.size}, {a.layers} layers: {prob.dofs()} dofs")
-    prob.start_flat()
-    prob.continuation_s(1.0, step=0.25, perturb_unstable=False, label="s (flat)")
+    opts = SlabOptions(h=a.h_stable, degree=a.degree, kappa=a.kappa, perturbation=0.0, verbose=True, prefix="crit_")
+    prob = ribbon_problem(L, a.size, a.layers, opts)
+    print0(f"ribbon {L:.4g} x 1, P{a.degree}, size {a.size}, {a.layers} layers: {prob.dofs()} dofs")
+    if a.start == "lift2d":  # the flat 2D branch is cheap (a few Newton its); its lift is mirror-symmetric
+        sheet, rec2 = sheet2d_ribbon(L, a.h_stable, 0.5, 1.0, a.size2d, flat=True)
+        prob.start_from_sheet(sheet.y)
+        sheet.destroy()
+        print0(f"flat 2D start at h = {a.h_stable}: {rec2['newton_iterations']} Newton its, "
+               f"{rec2['wall_time_solve']:.1f} s, stable = {rec2['stable']}")
+    else:  # the P3 flat branch from the reference needs shifted steps (compression ⊥ m buckles): slow
+        prob.start_flat()
+        prob.continuation_s(1.0, step=0.25, perturb_unstable=False, label="s (flat)")
     states = []
 
     def evaluate(h: float) -> dict:
+        if a.start == "lift2d" and h != a.h_stable:  # a fresh flat start at this h: a short Newton path
+            sh, _ = sheet2d_ribbon(L, h, 0.5, 1.0, a.size2d, flat=True)
+            prob.set_h(h)
+            prob.start_from_sheet(sh.y)
+            sh.destroy()
         st = prob.flat_state(h)
+        # a minimiser leaves the symmetric branch only where flat is not a local minimum (round-off grows
+        # along the unstable mode): then the final state is curved and flat counts as unstable
+        st["left_flat_branch"] = bool(st["midsurface_z_span"] > 1e-6)
+        if st["left_flat_branch"]:
+            st["stable"] = False
         st["wall_time"] = time.perf_counter() - t0
         states.append(st)
         print0(f"h = {h:.5g}: negative pivots {st['negative_eigenvalues']} (10κ: {st['negative_eigenvalues_10kappa']}), "
-               f"z-span {st['midsurface_z_span']:.2e}, E = {st['energy']:.10e}, its {st['newton_iterations']}")
+               f"z-span {st['midsurface_z_span']:.2e}, E = {st['energy']:.10e}, its {st['newton_iterations']}, "
+               f"{st['wall_time']:.0f} s")
         return st
 
     hi = evaluate(a.h_stable)
@@ -67,7 +90,8 @@ def main() -> None:
             h_hi = hm
         else:
             h_lo = hm
-    out = {"length": L, "size": a.size, "layers": a.layers, "kappa": a.kappa, "dofs": prob.dofs(),
+    out = {"length": L, "size": a.size, "layers": a.layers, "kappa": a.kappa, "degree": opts.degree, "start": a.start,
+           "quadrature": opts.quadrature, "dofs": prob.dofs(),
            "ranks": MPI.COMM_WORLD.size, "h_critical_bracket": [h_lo, h_hi],
            "h_critical": float(np.sqrt(h_lo * h_hi)), "states": sorted(states, key=lambda d: d["h"]),
            "wall_time_s": time.perf_counter() - t0}
@@ -75,7 +99,7 @@ def main() -> None:
     if MPI.COMM_WORLD.rank == 0:
         res = Path(__file__).parent / "results"
         res.mkdir(exist_ok=True)
-        tag = a.tag or f"L{L:.3g}_size{a.size}_layers{a.layers}"
+        tag = a.tag or f"L{L:.3g}_size{a.size}_layers{a.layers}" + (f"_P{a.degree}" if a.degree != 2 else "")
         (res / f"slab3d_critical_{tag}.json").write_text(json.dumps(out, indent=1, default=float) + "\n")
 
 

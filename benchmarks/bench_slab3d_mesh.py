@@ -55,6 +55,12 @@ SUITES["gmsh3d"] = [{"mesh": "gmsh", "size": 0.1}, {"mesh": "gmsh-graded", "size
                     {"mesh": "gmsh", "size": 0.07}]
 SUITES["p3"] = [{"degree": 3, "q": 4, "size": sz, "start": "lift2d", "size2d": 0.07} for sz in (0.2, 0.14, 0.1, 0.07)]
 SUITES["starts"] = [{"start": st} for st in ("sphere", "lift2d", "flat")]
+#: the full ribbon (L = ℓ), P3, lift2d start: h = 0.01 and 0.005, in-plane refinement and a second layer
+#: (issue 4, item 5b; run with NEMABLEND_MESH_BENCH=benchmarks/results/slab3d/full_ribbon.jsonl)
+_ELL = 10.882796185405308
+_FULL = {"degree": 3, "q": 4, "start": "lift2d", "size2d": 0.07, "L": _ELL}
+SUITES["full"] = ([{**_FULL, "size": s} for s in (0.2, 0.14, 0.1)] + [{**_FULL, "size": 0.14, "layers": 2}]
+                  + [{**_FULL, "h": 0.005, "size": s} for s in (0.14, 0.1)])
 SUITES["study"] = SUITES["graded3d"] + SUITES["uniform2d"] + SUITES["graded2d"] + SUITES["uniform3d"]
 
 
@@ -90,7 +96,7 @@ def run_3d(c: dict) -> dict:
     from solver.slab3d import SlabOptions, ribbon_problem, solve_ribbon
 
     t0 = time.perf_counter()
-    opts = SlabOptions(h=c["h"], degree=int(c.get("degree", 2)), quadrature=int(c.get("q", 2)), verbose=False,
+    opts = SlabOptions(h=c["h"], degree=int(c.get("degree", 2)), quadrature=int(c.get("q", 2)), verbose=True,
                        prefix="meshbench_", kappa=float(c.get("kappa", 1000.0)))
     if c["mesh"] in ("gmsh", "gmsh-graded"):
         prob = ribbon_problem(c["L"], c["size"], int(c["layers"]), opts, kind="gmsh",
@@ -106,6 +112,8 @@ def run_3d(c: dict) -> dict:
     rec = {"dofs": d["dofs"]["u"], "setup_s": t_setup, "solve_s": run["wall_time_solve"],
            "newton_iterations": run["newton_iterations"], "al_outer": run["al_outer_iterations"],
            "stable": run["stable"], "energy": d["energy"]["total"], "R_vert": d["midsurface"]["sphere_radius"],
+           "rms_vert": d["midsurface"]["sphere_rms"], "end_gap": d["midsurface"]["end_gap"],
+           "negative_eigenvalues": run["negative_eigenvalues"],
            "constraint_centroid_max": d["constraint_residual"]["centroid_max"], **radii(P, Y, c["L"]),
            "newton_iterations_per_step": run["newton_iterations_per_step"],
            **{k: run[k] for k in ("sheet2d", "lift", "wall_time_3d_solve") if k in run}}

@@ -615,13 +615,18 @@ class SlabProblem:
         """Solve the flat (x₃-symmetric) branch at half-thickness h from the current flat state.
 
         No perturbation is added and Newton's saddle escape is off, so the iterates keep the mirror
-        symmetry of mesh and start; the certificate then says whether the flat state is a strict
-        local minimum. The inertia is computed at κ and at 10κ: equal counts show κ is large enough
-        for the AL Hessian's inertia to be that of the Hessian on the constraint.
+        symmetry of mesh and start (up to round-off, which a shifted Newton on a saddle can amplify: the
+        returned mid-surface z-span tells; the P3 flat runs start each h from the lifted flat 2D sheet to keep
+        the path short). The certificate says whether the flat state is a strict local minimum. P2: the
+        inertia is also computed at 10κ; equal counts show κ is large enough for the AL Hessian's inertia to
+        be that of the Hessian on the constraint. P3: not computed (None) — its penalty also acts pointwise
+        in the cells, where J − 1 ≠ 0, so 10κ changes the discrete model and adds 10κ(J − 1)J″, an
+        indefinite term of a point that is not its equilibrium (measured: 3 negative pivots at 10κ on a
+        flat state with 0 at κ); the P3 certificate is that of its own discrete energy, at κ.
         """
         self.set_h(h)
         res = self.solve_al(label or f"flat h={h:.4g}")
-        neg10, null10 = self.inertia(10.0)
+        neg10 = self.inertia(10.0)[0] if self.opts.degree == 2 else None
         d, _, deff = self.diagnostics()
         zspan = float(np.ptp(deff[:, 2]))
         return {"h": float(h), "s": float(self.s.value), "negative_eigenvalues": res.negative_eigenvalues,
@@ -778,13 +783,15 @@ def ribbon_problem(length: float, size: float, layers: int, opts: SlabOptions, w
 
 def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, comm=MPI.COMM_WORLD,
                    prefix: str = "lift2d_", x_levels=None, y_levels=None, max_it: int = 400,
-                   curvature: str | None = None):
+                   curvature: str | None = None, flat: bool = False):
     """Solve the 2D free-thickness model (``Sheet2D``, model "blended-free", P2; ``curvature``: Sheet2D's
     default unless given) on [0, L]×[0, 1].
 
     Uniform ``ribbon_mesh`` with ⌈L/size⌉ (even) × ⌈1/size⌉ cells, or the structured mesh of the
     given grid lines (``meshes.rectangle_2d``; x = L/2 must be a grid line for the 3-2-1 support).
-    Start: the model's analytic sphere zone plus the seeded perturbation 1e-3 (as the h-study).
+    Start: the model's analytic sphere zone plus the seeded perturbation 1e-3 (as the h-study); with
+    ``flat`` the flat reference (x, y, 0) without perturbation or saddle escape, so the solve stays on the
+    mirror-symmetric flat branch (the start of the flat-state certificates, ``bench_slab3d_critical.py``).
     Returns (the solved Sheet2D — destroy it —, record with Newton iterations, wall times, dofs).
     """
     import meshes
@@ -803,11 +810,14 @@ def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, co
         msh = md.mesh
         cells = (len(x_levels) - 1 if x_levels is not None else None, len(y_levels) - 1 if y_levels is not None else None)
     opts = Sheet2DOptions(model="blended-free", h=h, s0=s0, s=s, degree=2, prefix=prefix,
-                          newton=NewtonOptions(verbose=False, max_it=max_it),
+                          newton=NewtonOptions(verbose=False, max_it=max_it, escape_saddles=not flat),
                           **({"curvature": curvature} if curvature else {}))
     P = Sheet2D(msh, opts, support=ribbon_support(length))
-    ref = SphereRibbon(s0, s, model="free-thickness")
-    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
+    if flat:
+        P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=0.0)
+    else:
+        ref = SphereRibbon(s0, s, model="free-thickness")
+        P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
     t_setup = time.perf_counter() - t0
     t1 = time.perf_counter()
     res = P.solve("lift2d sheet")
