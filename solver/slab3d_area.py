@@ -50,7 +50,6 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from forms import slab_area as areaforms
-from forms import slab as slabforms
 from forms.energies import rho
 from solver import compat
 from solver.mpiutils import allmax, assemble_scalar, print0
