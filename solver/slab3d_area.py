@@ -18,8 +18,8 @@ starts, diagnostics):
   most one face on the plane; cells touching it only by an edge or a vertex carry a dead 0);
 * the discrete constraint is the **facet mean** of g by the rule ``mid_quadrature`` (default: the
   energy's), ḡ_f = 0 on every mid facet, driven below ``al_tol`` by μ ← μ − κ_mid ḡ, updated in the
-  same outer loop as λ; with ``mid_quadrature = 1`` the mean is the centroid value (a κ-independent
-  pointwise-at-centroid constraint). The pointwise penalty acts on g − ḡ as well (like the P3 bulk
+  same outer loop as λ; with ``mid_quadrature = 1`` the mean is the centroid value (κ-independent, but
+  measured to leak: one point per P3 facet lets the mid-surface grow between the centroids). The pointwise penalty acts on g − ḡ as well (like the P3 bulk
   constraint and the 2D model's (κ/2)‖g − P_Q g‖²): a κ-dependent part of the discrete model,
   measured in ``docs/slab3d_area.md``. The inner problems are pure minimisations (inertia 0); the
   constraint only raises the energy, so it is bounded below by the free slab's;
