@@ -89,7 +89,7 @@ class StudyConfig:
         models: which of :data:`ALL_MODELS` to solve.
         refine: also solve the h in ``refine_hs`` on refined meshes (3D in-plane size ×refine_factor;
             3D with layers + 1 on the coarse in-plane mesh; 2D free with 1.5× the cells per direction).
-        refine_hs: where to refine (``None``: the smallest h only).
+        refine_hs: where to refine (those among ``hs``; ``None``: the smallest h only).
         refine_kappa_factor: also solve the refined h's 3D point with κ × this factor (same mesh;
             ``None``: no). For P3 the pointwise penalty ½κ(J − 1)² is part of the discrete model.
         critical: bisect the critical thickness of the flat state (3D and 2D blended models).
@@ -152,8 +152,6 @@ class StudyConfig:
             raise ValueError(f"degree3d must be 2 or 3, got {self.degree3d}")
         if self.start3d not in ("sphere", "lift2d"):
             raise ValueError(f"start3d must be 'sphere' or 'lift2d', got {self.start3d!r}")
-        if self.refine_hs is not None and any(h not in self.hs for h in self.refine_hs):
-            raise ValueError(f"refine_hs {list(self.refine_hs)} must be among hs {list(self.hs)}")
 
     @property
     def L(self) -> float:
@@ -181,7 +179,8 @@ class StudyConfig:
         """The thicknesses refined (``refine_hs``, default the smallest h)."""
         if not self.refine:
             return []
-        return sorted(self.refine_hs if self.refine_hs is not None else [min(self.hs)], reverse=True)
+        hs = [h for h in self.refine_hs if h in self.hs] if self.refine_hs is not None else [min(self.hs)]
+        return sorted(hs, reverse=True)
 
     def slab_options(self, h: float, prefix: str, perturbation: float | None = None):
         """``SlabOptions`` of a 3D solve at h, every discretisation field set explicitly."""
