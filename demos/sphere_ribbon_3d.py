@@ -11,21 +11,21 @@ the shape certified as a strict local minimum.
 
     E[f] = ∫_{S×[−h,h]} tr C + s₀/(s+1) m·Cm − s/(s+1) (m·C²m)/(m·Cm) dV      (eq. bulk_energy_density)
 
-minimised subject to det F = 1 (augmented Lagrangian, DG0 multiplier at the cell centroids; P2
-displacements), rigid motions removed by a 3-2-1 point support on the mid-surface.
+minimised subject to det F = 1 (augmented Lagrangian on the cell means of J, DG0 multiplier, with a
+consistent in-cell penalty; P3 displacements, docs/solver3d.md "Discretisation"), rigid motions removed
+by a 3-2-1 point support on the mid-surface.
 
 **Default run.** h = 0.01 on a *segment* of the ribbon, [0, 3]×[0, 1] (the ribbon is invariant
 along x: a shorter piece with free ends still curves into a sphere-like zone, but its free ends
 relax over a length ~√(hR), which biases the fitted radius; ``--length full`` takes the paper's
-ℓ = 2π/|d₁₁| ≈ 10.88), in-plane size 0.05 and 1 layer of P2 through the thickness (44 649 dofs),
+ℓ = 2π/|d₁₁| ≈ 10.88), in-plane size 0.14 and 1 layer of P3 through the thickness (20 100 dofs),
 started from the 2D free-thickness solution on the same segment and h, lifted into the slab
-(``--start lift2d``: 33 instead of 88 Newton iterations from the analytic sphere; ≈ 100 s serial).
-Accuracy (docs/solver3d.md, mesh study): the fitted radius is **not mesh-converged** — membrane
-locking of the P2 tetrahedra in the interior, not the free-edge layer (grading toward the edges
-does not help). Measured on this segment: R = 2.266 at size 0.05, 2.210 at 0.035, 2.169 at 0.025
-(176k dofs, 15 min serial, the finest run); the default is 4.5 % above the finest, whose own error is
-unknown (the refinement has no settled rate), and no affordable mesh is within 1 %. More layers
-make it worse (flatter tetrahedra lock more: 2 layers at size 0.035 give R = 2.298).
+(``--start lift2d``). Accuracy (docs/solver3d.md, mesh study and "P3"): on this segment the P3 radius
+converges to the mesh-converged 2D free-thickness radius (R_grid 2.2507 / 2.2532 / 2.2546 at sizes
+0.14 / 0.1 / 0.07 against 2.2545): the default is **0.17 % from the finest run** (the fitted
+vertex radius R = 2.266, +0.35 %), within the 1 % target including the κ-dependence of the in-cell
+penalty (0.4 % at this size, κ = 10³ → 10⁴). ``--degree 2`` gives the P2 slab, which locks in bending:
+R = 2.266 needs size 0.05 (45k dofs) and the radius is still falling at 176k dofs.
 
     mpirun -n 2 .venv/bookworm/bin/python demos/sphere_ribbon_3d.py --out results/ribbon3d
 
