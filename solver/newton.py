@@ -178,7 +178,12 @@ class InertiaNewton:
             self.Jzz_parts = [compat.form(ufl.derivative(r, z, dz), form_compiler_options) for r in rz]
         self.compile_time = time.perf_counter() - t0
 
-        self.A = dolfinx.fem.petsc.create_matrix(self.J)
+        # the sparsity of the sum of the parts: a part with other integral types (e.g. interior-facet terms,
+        # solver/slab3d_area.py) couples dofs the first part's pattern lacks. That form is compiled for its
+        # pattern only (its kernels are never assembled, so FFCx's mixed-rule issue does not matter).
+        types = {itg.integral_type() for j in jacobians for itg in j.integrals()}
+        pattern = self.J if len(parts) == 1 or types == {"cell"} else compat.form(sum(jacobians), form_compiler_options)
+        self.A = dolfinx.fem.petsc.create_matrix(pattern)
         self.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
         self.M = dolfinx.fem.petsc.assemble_matrix(self.Mform, bcs=self.bcs, diagonal=0.0)
         self.M.assemble()

@@ -142,3 +142,25 @@ def test_converges_at_the_round_off_floor_instead_of_iterating_on_it():
     assert res.residual_norm < 1e-12
     assert abs(res.energy - ref.energy) < 1e-13 * abs(ref.energy)
     newton.destroy()
+
+
+def test_parts_with_interior_facet_terms_get_the_full_sparsity():
+    """An energy passed as parts [cell term, interior-facet term] must be minimised like the single form:
+    the Hessian's sparsity has to include the facet couplings (before the fix it was the first part's,
+    and facet entries outside it were lost: every step then needed large shifts — found by
+    solver/slab3d_area.py). Reference: the same energy as one form (same kernels, one pattern)."""
+    u, E, bcs = make_problem(12, perturb=1e-3)
+    n = ufl.FacetNormal(u.function_space.mesh)
+    dS = ufl.dS(metadata={"quadrature_degree": 4})
+    P = 0.5 * 0.1 * ufl.inner(ufl.jump(ufl.grad(u), n), ufl.jump(ufl.grad(u), n)) * dS
+    u0 = u.x.array.copy()
+    out = {}
+    for name, energy in (("one form", E + P), ("parts", [E, P])):
+        u.x.array[:] = u0
+        newton = InertiaNewton(energy, u, bcs, options=NewtonOptions(prefix=f"test_parts_{len(out)}_", verbose=False))
+        out[name] = newton.solve(name)
+        newton.destroy()
+    one, parts = out["one form"], out["parts"]
+    assert one.converged and parts.converged and one.stable and parts.stable
+    assert abs(parts.energy - one.energy) < 1e-12 * abs(one.energy), (parts.energy, one.energy)
+    assert abs(parts.iterations - one.iterations) <= 1, (parts.iterations, one.iterations)
