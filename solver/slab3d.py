@@ -59,6 +59,14 @@ class SlabError(ValueError):
     """Bad input for the slab problem (the message names the parameter)."""
 
 
+def tet_rule_min_weight(degree: int) -> float:
+    """Smallest weight of the tetrahedron rule FFCx uses for ``degree`` (basix's default scheme; on basix 0.5
+    the degree-3 rule is the 5-point one with a negative centroid weight, −2/15)."""
+    import basix
+
+    return float(np.min(basix.make_quadrature(basix.CellType.tetrahedron, int(degree))[1]))
+
+
 #: energy quadrature degree per displacement degree (benchmarks/bench_slab3d.py; docs/solver3d.md)
 DEFAULT_QUADRATURE: dict[int, int] = {2: 2, 3: 4}
 
@@ -107,6 +115,10 @@ class SlabOptions:
             raise SlabError(f"incompressibility must be 'al' or 'penalty' (got {self.incompressibility!r})")
         if not self.kappa > 0:
             raise SlabError(f"kappa must be positive (got {self.kappa})")
+        if self.degree == 3 and tet_rule_min_weight(self.quadrature) < 0:
+            raise SlabError(f"quadrature degree {self.quadrature} on tetrahedra has a negative weight (this basix's rule): "
+                            "P3's in-cell penalty ½κ(J−1)² is then negative at that point and the energy unbounded below "
+                            "(measured for q = 3: negative pivots at every shift); use q = 4 (default) or 5")
 
 
 def director_expression(director: Any, x: Any) -> Any:

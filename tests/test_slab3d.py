@@ -103,9 +103,14 @@ def test_exact_constraint_is_kappa_independent_and_penalty_converges_like_one_ov
 def test_bad_input_is_named():
     for kw, match in (({"s0": -1.0}, "s0"), ({"s": -1.2}, "s must"), ({"h": 0.0}, "half-thickness"),
                       ({"kappa": -1.0}, "kappa"), ({"incompressibility": "mixed"}, "incompressibility"),
-                      ({"degree": 1}, "degree")):
+                      ({"degree": 1}, "degree"), ({"degree": 4}, "degree")):
         with pytest.raises(SlabError, match=match):
             SlabOptions(**kw).validate()
+    from solver.slab3d import tet_rule_min_weight
+    if tet_rule_min_weight(3) < 0:  # basix 0.5: the 5-point degree-3 rule (P3's penalty unbounded below, measured)
+        with pytest.raises(SlabError, match="negative weight"):
+            SlabOptions(degree=3, quadrature=3).validate()
+    assert tet_rule_min_weight(4) > 0 and tet_rule_min_weight(5) > 0  # the default and its check
     md = _slab(size=1.0, layers=1)
     with pytest.raises(SlabError, match="unit"):
         SlabProblem(md, [1.0, 1.0], SlabOptions(verbose=False, prefix="bad1_"))
