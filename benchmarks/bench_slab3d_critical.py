@@ -46,23 +46,25 @@ def main() -> None:
     opts = SlabOptions(h=a.h_stable, degree=a.degree, kappa=a.kappa, perturbation=0.0, verbose=True, prefix="crit_")
     prob = ribbon_problem(L, a.size, a.layers, opts)
     print0(f"ribbon {L:.4g} x 1, P{a.degree}, size {a.size}, {a.layers} layers: {prob.dofs()} dofs")
-    if a.start == "lift2d":  # the flat 2D branch is cheap (a few Newton its); its lift is mirror-symmetric
-        sheet, rec2 = sheet2d_ribbon(L, a.h_stable, 0.5, 1.0, a.size2d, flat=True)
+    def lift_flat(h: float) -> None:
+        """Start from the flat 2D free-thickness sheet at h, lifted (mirror-symmetric; a short Newton path)."""
+        sheet, rec2 = sheet2d_ribbon(L, h, 0.5, 1.0, a.size2d, flat=True)
+        prob.set_h(h)
         prob.start_from_sheet(sheet.y)
         sheet.destroy()
-        print0(f"flat 2D start at h = {a.h_stable}: {rec2['newton_iterations']} Newton its, "
+        print0(f"flat 2D start at h = {h:.5g}: {rec2['newton_iterations']} Newton its, "
                f"{rec2['wall_time_solve']:.1f} s, stable = {rec2['stable']}")
+
+    if a.start == "lift2d":
+        lift_flat(a.h_stable)
     else:  # the P3 flat branch from the reference needs shifted steps (compression ⊥ m buckles): slow
         prob.start_flat()
         prob.continuation_s(1.0, step=0.25, perturb_unstable=False, label="s (flat)")
     states = []
 
     def evaluate(h: float) -> dict:
-        if a.start == "lift2d" and h != a.h_stable:  # a fresh flat start at this h: a short Newton path
-            sh, _ = sheet2d_ribbon(L, h, 0.5, 1.0, a.size2d, flat=True)
-            prob.set_h(h)
-            prob.start_from_sheet(sh.y)
-            sh.destroy()
+        if a.start == "lift2d" and h != a.h_stable:  # a fresh flat start at every h
+            lift_flat(h)
         st = prob.flat_state(h)
         # a minimiser leaves the symmetric branch only where flat is not a local minimum (round-off grows
         # along the unstable mode): then the final state is curved and flat counts as unstable

@@ -529,7 +529,7 @@ class InertiaNewton:
         """The residual sits at its round-off floor: over the last ``stall_its`` accepted steps it fell
         by less than 2× and the energy did not change beyond round-off.
 
-        Measured on P3 slabs at h ≤ 0.01 (docs/solver3d.md, "Newton at the round-off floor"): the residual
+        Measured on P3 slabs at h ≤ 0.01 (docs/solvers.md, "Convergence"): the residual
         stalls at ≈ 5e-12 while atol = newton_atol·h·|S| is 1.5e-12 at h = 0.005, and the Newton took
         tens of steps of round-off size per AL loop. Only used once the residual is small
         (≤ 1e3·atol), so it never stops a Newton that is still far from a critical point.

@@ -61,7 +61,7 @@ class SlabError(ValueError):
 
 def tet_rule_min_weight(degree: int) -> float:
     """Smallest weight of the tetrahedron rule FFCx uses for ``degree`` (basix's default scheme; on basix 0.5
-    the degree-3 rule is the 5-point one with a negative centroid weight, −2/15)."""
+    and 0.9 the degree-3 rule is the 5-point one with a negative centroid weight, −2/15)."""
     import basix
 
     return float(np.min(basix.make_quadrature(basix.CellType.tetrahedron, int(degree))[1]))
