@@ -3,9 +3,17 @@
 For s₀ = 1/2, s = 1 the flat, in-plane stretched slab is an exact equilibrium (mirror symmetry
 x₃ → −x₃ of the mesh and of the start). We follow that branch (no perturbation, no saddle escape)
 by continuation in s at the largest h, then in h, and read the inertia of the AL Hessian at every
-state (at κ and 10κ). Bisection in log h between a stable and an unstable state brackets h_c.
+state (P2: at κ and 10κ). Bisection in log h between a stable and an unstable state brackets h_c.
+
+``--flat-solve mirror`` (the default with an even number of layers) solves every flat state on the
+mirror-symmetric subspace (u₃ = 0 on the mid-plane, ``SlabProblem.mirror_newton``), where the
+buckling modes that make the full-space Newton crawl on the long ribbon do not exist, and then
+certifies it on the full space (full residual and inertia of the full Hessian). ``--nx/--ny``: a
+structured grid of nx × ny cells (anisotropic: the flat state is x-invariant away from the ends,
+while h_c needs the width resolved).
 
     mpirun -n 2 .venv/bookworm/bin/python benchmarks/bench_slab3d_critical.py --size 0.2 --degree 3
+    .venv/bookworm/bin/python benchmarks/bench_slab3d_critical.py --nx 44 --ny 10 --start continuation
 
 Writes ``benchmarks/results/slab3d_critical_<tag>.json`` (every state: h, negative pivots, energy).
 """
@@ -38,14 +46,27 @@ def main() -> None:
                     help="first flat state: the flat 2D free-thickness sheet at --h-stable lifted into the slab "
                          "(default), or the reference at s0 followed by continuation in s")
     ap.add_argument("--size2d", type=float, default=0.07, help="2D mesh size of the lift2d start")
+    ap.add_argument("--flat-solve", default=None, choices=["mirror", "full"],
+                    help="flat states on the mirror-symmetric subspace, certified on the full space (default with "
+                         "an even number of layers), or on the full space")
+    ap.add_argument("--nx", type=int, default=None, help="structured grid: cells along x (with --ny; overrides --size)")
+    ap.add_argument("--ny", type=int, default=None, help="structured grid: cells across the width")
     ap.add_argument("--tag", default="")
     a = ap.parse_args()
     rib = SphereRibbon(0.5, 1.0)
     L = a.length or rib.ell
+    mirror = (a.flat_solve or ("mirror" if a.layers % 2 == 0 else "full")) == "mirror"
     t0 = time.perf_counter()
     opts = SlabOptions(h=a.h_stable, degree=a.degree, kappa=a.kappa, perturbation=0.0, verbose=True, prefix="crit_")
-    prob = ribbon_problem(L, a.size, a.layers, opts)
-    print0(f"ribbon {L:.4g} x 1, P{a.degree}, size {a.size}, {a.layers} layers: {prob.dofs()} dofs")
+    lv = {}
+    if a.nx or a.ny:
+        if not (a.nx and a.ny):
+            raise SystemExit("--nx and --ny go together")
+        lv = {"x_levels": np.linspace(0.0, L, a.nx + 1), "y_levels": np.linspace(0.0, 1.0, a.ny + 1)}
+    prob = ribbon_problem(L, a.size, a.layers, opts, **lv)
+    grid = f"{a.nx} x {a.ny} cells" if lv else f"size {a.size}"
+    print0(f"ribbon {L:.4g} x 1, P{a.degree}, {grid}, {a.layers} layers, flat solve "
+           f"{'mirror subspace' if mirror else 'full space'}: {prob.dofs()} dofs")
     def lift_flat(h: float) -> None:
         """Start from the flat 2D free-thickness sheet at h, lifted (mirror-symmetric; a short Newton path)."""
         sheet, rec2 = sheet2d_ribbon(L, h, 0.5, 1.0, a.size2d, flat=True)
@@ -59,13 +80,15 @@ def main() -> None:
         lift_flat(a.h_stable)
     else:  # the P3 flat branch from the reference needs shifted steps (compression ⊥ m buckles): slow
         prob.start_flat()
-        prob.continuation_s(1.0, step=0.25, perturb_unstable=False, label="s (flat)")
+        prob.continuation_s(1.0, step=0.25, perturb_unstable=False, label="s (flat)", mirror=mirror)
     states = []
 
     def evaluate(h: float) -> dict:
-        if a.start == "lift2d" and h != a.h_stable:  # a fresh flat start at every h
+        if a.start == "lift2d" and h != a.h_stable and not mirror:  # full space: a fresh flat start at every h
             lift_flat(h)
-        st = prob.flat_state(h)
+        t_h = time.perf_counter()
+        st = prob.flat_state(h, mirror=mirror)
+        st["wall_time_state"] = time.perf_counter() - t_h
         # a minimiser leaves the symmetric branch only where flat is not a local minimum (round-off grows
         # along the unstable mode): then the final state is curved and flat counts as unstable
         st["left_flat_branch"] = bool(st["midsurface_z_span"] > 1e-6)
@@ -75,7 +98,9 @@ def main() -> None:
         states.append(st)
         print0(f"h = {h:.5g}: negative pivots {st['negative_eigenvalues']} (10κ: {st['negative_eigenvalues_10kappa']}), "
                f"z-span {st['midsurface_z_span']:.2e}, E = {st['energy']:.10e}, its {st['newton_iterations']}, "
-               f"{st['wall_time']:.0f} s")
+               + (f"full |R| {st['full_residual']:.1e}, subspace negative pivots {st['negative_eigenvalues_mirror']}, "
+                  if mirror else "")
+               + f"{st['wall_time_state']:.0f} s (total {st['wall_time']:.0f} s)")
         return st
 
     hi = evaluate(a.h_stable)
@@ -92,7 +117,8 @@ def main() -> None:
             h_hi = hm
         else:
             h_lo = hm
-    out = {"length": L, "size": a.size, "layers": a.layers, "kappa": a.kappa, "degree": opts.degree, "start": a.start,
+    out = {"length": L, "size": None if lv else a.size, "cells": [a.nx, a.ny] if lv else None, "layers": a.layers,
+           "flat_solve": "mirror" if mirror else "full", "kappa": a.kappa, "degree": opts.degree, "start": a.start,
            "quadrature": opts.quadrature, "dofs": prob.dofs(),
            "ranks": MPI.COMM_WORLD.size, "h_critical_bracket": [h_lo, h_hi],
            "h_critical": float(np.sqrt(h_lo * h_hi)), "states": sorted(states, key=lambda d: d["h"]),
@@ -101,7 +127,8 @@ def main() -> None:
     if MPI.COMM_WORLD.rank == 0:
         res = Path(__file__).parent / "results"
         res.mkdir(exist_ok=True)
-        tag = a.tag or f"L{L:.3g}_size{a.size}_layers{a.layers}" + (f"_P{a.degree}" if a.degree != 2 else "")
+        tag = a.tag or (f"L{L:.3g}_" + (f"{a.nx}x{a.ny}" if lv else f"size{a.size}") + f"_layers{a.layers}"
+                        + (f"_P{a.degree}" if a.degree != 2 else "") + ("" if mirror else "_fullspace"))
         (res / f"slab3d_critical_{tag}.json").write_text(json.dumps(out, indent=1, default=float) + "\n")
 
 

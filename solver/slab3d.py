@@ -253,6 +253,7 @@ class SlabProblem:
         self.lam.x.array[:] = 2.0  # the pressure of the stress-free reference at s = s0 (∂W/∂F = 2I)
         self.history: list[dict] = []
         self.al_iterations = 0
+        self._mirror = None  # the Newton on the mirror-symmetric subspace (built on first use)
 
     @property
     def vol(self) -> float:
@@ -539,15 +540,53 @@ class SlabProblem:
         l2 = np.sqrt(max(assemble_scalar(self._Jsq, self.comm), 0.0) / self.vol)
         return {"centroid_max": cmax, "L2": float(l2)}
 
-    def solve_al(self, label: str = "") -> NewtonResult:
-        """Inner Newton solves and outer multiplier updates until max|J−1| (centroids) ≤ al_tol."""
+    def mirror_newton(self) -> InertiaNewton:
+        """The Newton restricted to the mirror-symmetric subspace (u₃ = 0 on the mid-plane ζ = 0).
+
+        The flat branch is symmetric under x₃ → −x₃ (u_α even, u₃ odd in ζ). Its out-of-plane
+        buckling modes move the mid-plane (u₃ ≠ 0 at ζ = 0), so compression ⊥ m makes them negative
+        and the full-space Newton crawls with a shift near the inertia bound (measured on the full
+        ribbon: 88 shifted steps per s-step). With u₃ = 0 on the mid-plane those modes are excluded
+        and the constrained minimisation converges quadratically. The constraint is the symmetric
+        state's own value, and the mesh is mirror-symmetric, so the constrained problem is itself
+        symmetric; its (unique) minimiser is then symmetric, and there the reactions of the
+        constraint vanish by symmetry: it is an equilibrium of the full problem.
+        :meth:`flat_state` checks that (full residual) and certifies on the full space.
+
+        Needs nodes on ζ = 0 and a mirror-symmetric mesh: an even number of layers built with
+        ``mirror=True`` (the default of ``meshes.slab_3d``).
+        """
+        if self._mirror is None:
+            lv = self.md.levels
+            n_layers = len(lv) - 1 if lv is not None else 0
+            if lv is None or n_layers % 2 or not np.allclose(np.asarray(lv), -np.asarray(lv)[::-1], atol=1e-12):
+                raise SlabError("the mirror-symmetric flat solve needs an even number of layers with levels "
+                                f"symmetric about ζ = 0 (got levels {None if lv is None else list(lv)})")
+            Vi, _ = compat.collapse(self.V.sub(2))
+            dofs = dolfinx.fem.locate_dofs_geometrical((self.V.sub(2), Vi), lambda x: np.abs(x[2]) < 1e-12)
+            n = self.comm.allreduce(len(dofs[0]) if isinstance(dofs, (list, tuple)) else len(dofs))
+            if n < 3:
+                raise SlabError("no nodes on the mid-plane ζ = 0 for the mirror-symmetric flat solve")
+            bc = dolfinx.fem.dirichletbc(dolfinx.fem.Function(Vi), dofs, self.V.sub(2))
+            opts = dataclasses.replace(self.newton.opts, prefix=self.opts.prefix + "mirror_")
+            self._mirror = InertiaNewton(self.energy_parts, self.u, self.bcs + [bc], options=opts)
+        self._mirror.opts.atol = self.newton.opts.atol
+        return self._mirror
+
+    def solve_al(self, label: str = "", mirror: bool = False) -> NewtonResult:
+        """Inner Newton solves and outer multiplier updates until max|J−1| (centroids) ≤ al_tol.
+
+        ``mirror``: the inner solves on the mirror-symmetric subspace (:meth:`mirror_newton`); the
+        returned inertia is then that of the subspace.
+        """
         o = self.opts
         its, t0, last = 0, time.perf_counter(), None
         outer = 0
         self._sync_h()  # h may have been changed directly (continuation_h sets self.h.value)
+        newton = self.mirror_newton() if mirror else self.newton
         for outer in range(1, o.al_max_outer + 1):
             with self.timer("solve"):
-                last = self.newton.solve(label=f"{label} AL{outer}" if label else f"AL{outer}")
+                last = newton.solve(label=f"{label} AL{outer}" if label else f"AL{outer}")
             its += last.iterations
             Jc = self.centroid_J()
             n = self.Q.dofmap.index_map.size_local
@@ -582,16 +621,21 @@ class SlabProblem:
         return res
 
     def continuation_s(self, target: float | None = None, step: float = 0.125, label: str = "s",
-                       on_success: Callable | None = None, perturb_unstable: bool = True) -> list:
+                       on_success: Callable | None = None, perturb_unstable: bool = True,
+                       mirror: bool = False) -> list:
         """Continuation in s from its current value to ``target`` (adaptive; last good state kept).
 
         ``perturb_unstable=False`` follows the (symmetric) branch of the start even where it is
         unstable — used to certify the flat state on both sides of its stability threshold.
+        ``mirror``: solve on the mirror-symmetric subspace (:meth:`mirror_newton`; implies no perturbation).
         """
         from solver.continuation import continuation
 
         target = self.opts.s if target is None else target
-        step_fn = self.solve_step if perturb_unstable else self.solve_al
+        if mirror:
+            step_fn = lambda lab: self.solve_al(lab, mirror=True)  # noqa: E731
+        else:
+            step_fn = self.solve_step if perturb_unstable else self.solve_al
         return continuation(lambda: step_fn(f"{label}={float(self.s.value):.4g}"), self.s, target,
                             state=[self.u, self.lam], step=step, min_step=step / 64,
                             on_success=on_success, label=label, comm=self.comm)
@@ -623,7 +667,7 @@ class SlabProblem:
         finally:
             self.kappa.value = k0
 
-    def flat_state(self, h: float, label: str = "") -> dict:
+    def flat_state(self, h: float, label: str = "", mirror: bool = False) -> dict:
         """Solve the flat (x₃-symmetric) branch at half-thickness h from the current flat state.
 
         No perturbation is added and Newton's saddle escape is off, so the iterates keep the mirror
@@ -635,15 +679,34 @@ class SlabProblem:
         in the cells, where J − 1 ≠ 0, so 10κ changes the discrete model and adds 10κ(J − 1)J″, an
         indefinite term of a point that is not its equilibrium (measured: 3 negative pivots at 10κ on a
         flat state with 0 at κ); the P3 certificate is that of its own discrete energy, at κ.
+
+        ``mirror``: solve on the mirror-symmetric subspace (:meth:`mirror_newton`: no buckling modes, a
+        short quadratic path on either side of the threshold), then certify on the full space: the full
+        residual (the constraint's reactions; must be at the Newton tolerance, else :class:`SlabError`)
+        and the inertia of the full Hessian. The subspace inertia is reported beside it
+        (``negative_eigenvalues_mirror``: must be 0 — a symmetric instability would be another story).
         """
         self.set_h(h)
-        res = self.solve_al(label or f"flat h={h:.4g}")
+        res = self.solve_al(label or f"flat h={h:.4g}", mirror=mirror)
+        out: dict = {}
+        if mirror:
+            full = self.newton._residual()
+            if not full <= 10.0 * self.newton.opts.atol:
+                raise SlabError(f"the mirror-symmetric flat state at h = {h:g} is not an equilibrium of the full "
+                                f"problem: |R| = {full:.3e} > 10·atol = {10 * self.newton.opts.atol:.3e} "
+                                "(the mid-plane reactions do not vanish: is the mesh mirror-symmetric?)")
+            neg_sub, null_sub = res.negative_eigenvalues, res.zero_pivots
+            neg, null = self.newton.inertia()
+            out = {"mirror_subspace": True, "full_residual": float(full), "negative_eigenvalues_mirror": neg_sub,
+                   "null_pivots_mirror": null_sub}
+            res = dataclasses.replace(res, negative_eigenvalues=neg, zero_pivots=null,
+                                      stable=bool(neg == 0 and null == 0))
         neg10 = self.inertia(10.0)[0] if self.opts.degree == 2 else None
         d, _, deff = self.diagnostics()
         zspan = float(np.ptp(deff[:, 2]))
         return {"h": float(h), "s": float(self.s.value), "negative_eigenvalues": res.negative_eigenvalues,
                 "null_pivots": res.zero_pivots, "negative_eigenvalues_10kappa": neg10, "stable": res.stable,
-                "newton_iterations": res.iterations, "energy": res.energy, "midsurface_z_span": zspan}
+                "newton_iterations": res.iterations, "energy": res.energy, "midsurface_z_span": zspan, **out}
 
     # ------------------------------------------------------------------ diagnostics
     def midsurface(self) -> tuple[np.ndarray, np.ndarray]:
@@ -770,6 +833,8 @@ class SlabProblem:
 
     def destroy(self) -> None:
         self.newton.destroy()
+        if self._mirror is not None:
+            self._mirror.destroy()
 
 
 # ====================================================================== driver
@@ -802,8 +867,10 @@ def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, co
     Uniform ``ribbon_mesh`` with ⌈L/size⌉ (even) × ⌈1/size⌉ cells, or the structured mesh of the
     given grid lines (``meshes.rectangle_2d``; x = L/2 must be a grid line for the 3-2-1 support).
     Start: the model's analytic sphere zone plus the seeded perturbation 1e-3 (as the h-study); with
-    ``flat`` the flat reference (x, y, 0) without perturbation or saddle escape, so the solve stays on the
-    mirror-symmetric flat branch (the start of the flat-state certificates, ``bench_slab3d_critical.py``).
+    ``flat`` the flat reference (x, y, 0), solved on the flat subspace y₃ ≡ 0 (Dirichlet data on every
+    y₃ dof: the buckling modes, which make an unconstrained flat solve crawl on the full ribbon, are
+    excluded; the result is the flat equilibrium, and its inertia is that of the subspace) — the start of
+    the flat-state certificates, ``bench_slab3d_critical.py``.
     Returns (the solved Sheet2D — destroy it —, record with Newton iterations, wall times, dofs).
     """
     import meshes
@@ -825,8 +892,11 @@ def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, co
                           newton=NewtonOptions(verbose=False, max_it=max_it, escape_saddles=not flat),
                           **({"curvature": curvature} if curvature else {}))
     P = Sheet2D(msh, opts, support=ribbon_support(length))
-    if flat:
+    if flat:  # the mirror-symmetric subspace of a sheet, y₃ ≡ 0: no buckling modes, a quadratic Newton path
         P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=0.0)
+        Vi, _ = compat.collapse(P.V.sub(2))
+        dofs = dolfinx.fem.locate_dofs_geometrical((P.V.sub(2), Vi), lambda x: np.full(x.shape[1], True))
+        P.bcs.append(dolfinx.fem.dirichletbc(dolfinx.fem.Function(Vi), dofs, P.V.sub(2)))
     else:
         ref = SphereRibbon(s0, s, model="free-thickness")
         P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)

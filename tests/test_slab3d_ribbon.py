@@ -17,7 +17,9 @@ References (all from runs of a *different*, finer or independent computation, se
 from __future__ import annotations
 
 from helpers import run_demo
-from solver.slab3d import SlabOptions, ribbon_problem
+import pytest
+
+from solver.slab3d import SlabError, SlabOptions, ribbon_problem
 
 #: coarse regression setting and the values measured for it (docs/solver3d.md, refinement study)
 COARSE = {"length": 3.0, "size": 0.2, "layers": 1, "h": 0.01}  # P3 (the demo's default degree), lift2d start
@@ -36,6 +38,43 @@ def test_flat_state_loses_stability_between_the_measured_bracket():
     assert thin["negative_eigenvalues"] == 1 and thin["negative_eigenvalues_10kappa"] == 1 and not thin["stable"]
     assert thick["midsurface_z_span"] < 1e-9 and thin["midsurface_z_span"] < 1e-9  # both exactly flat
     prob.destroy()
+
+
+def test_mirror_subspace_flat_state_is_the_full_space_flat_state():
+    """The flat state solved on the mirror-symmetric subspace (u₃ = 0 on the mid-plane) is an
+    equilibrium of the full problem (full residual at the Newton tolerance), the subspace has no
+    negative mode, and where flat is stable it is the state the full-space Newton reaches by another
+    path (continuation in s on the full space: energy to solver tolerance, 0 negative pivots).
+    Below the threshold the full-space path is no reference: it may leave the flat saddle (measured on
+    this mesh: it lands on a curved minimum), which is why the subspace solve exists. P3, segment 1×1,
+    size 0.25, 2 layers; on the finer study mesh (size 0.1) h_c ∈ [0.01617, 0.01674]
+    (benchmarks/results/thickness_p3); this mesh keeps h = 0.02 stable and h = 0.012 unstable
+    (measured 0 and 2 negative pivots)."""
+    opts = dict(h=0.02, degree=3, perturbation=0.0, verbose=False)
+    prob = ribbon_problem(1.0, 0.25, 2, SlabOptions(**opts, prefix="mirrorflat_"))
+    prob.start_flat()
+    prob.continuation_s(1.0, step=0.5, perturb_unstable=False, label="s flat", mirror=True)
+    thick = prob.flat_state(0.02, mirror=True)
+    thin = prob.flat_state(0.012, mirror=True)
+    for st in (thick, thin):
+        assert st["negative_eigenvalues_mirror"] == 0 and st["null_pivots_mirror"] == 0
+        assert st["full_residual"] <= 10 * prob.newton.opts.atol and st["midsurface_z_span"] < 1e-12
+    assert thick["stable"] and thick["negative_eigenvalues"] == 0
+    assert not thin["stable"] and thin["negative_eigenvalues"] >= 1
+    prob.destroy()
+    # the full-space Newton's flat branch at h = 0.02 (stable: it stays flat), by continuation in s
+    ref = ribbon_problem(1.0, 0.25, 2, SlabOptions(**opts, prefix="mirrorflatref_"))
+    ref.start_flat()
+    steps = ref.continuation_s(1.0, step=0.5, perturb_unstable=False, label="s flat (full space)")
+    r = ref.flat_state(0.02)
+    assert steps[-1].stable and r["negative_eigenvalues"] == 0 and r["midsurface_z_span"] < 1e-8
+    assert abs(thick["energy"] - r["energy"]) < 1e-10 * r["energy"], (thick["energy"], r["energy"])
+    ref.destroy()
+    # one layer has no mid-plane nodes (and is not mirror-symmetric): a clear error
+    one = ribbon_problem(1.0, 0.5, 1, SlabOptions(h=0.02, degree=3, verbose=False, prefix="mirrorflat1_"))
+    with pytest.raises(SlabError, match="even number of layers"):
+        one.mirror_newton()
+    one.destroy()
 
 
 def test_coarse_ribbon_regression_and_parallel(shared_tmp_path):
