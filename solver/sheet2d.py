@@ -661,6 +661,91 @@ def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float = 0.0, metric_
                               assemble_scalar(compat.form(chi * dx(domain=P.msh)), P.comm))}
 
 
+def flat_subspace_bc(P: "Sheet2D"):
+    """Dirichlet data y₃ = 0 on every y₃ dof of ``P``: the flat subspace (append to ``P.bcs`` before the first solve).
+
+    A flat state is y₃ ≡ 0; restricted to it the Hessian has no buckling modes, which on the long
+    ribbon make an unconstrained flat solve crawl (the shift sticks at ~1.2, measured).
+    """
+    Vi, _ = compat.collapse(P.V.sub(2))
+    dofs = dolfinx.fem.locate_dofs_geometrical((P.V.sub(2), Vi), lambda x: np.full(x.shape[1], True))
+    return dolfinx.fem.dirichletbc(dolfinx.fem.Function(Vi), dofs, P.V.sub(2))
+
+
+class FlatBranch2D:
+    """The flat branch of a 2D model on the flat subspace, certified on the full space.
+
+    Two problems on one mesh and one support: ``flat`` (y₃ = 0 on every dof, :func:`flat_subspace_bc`)
+    solves; ``full`` (the 3-2-1 support only) evaluates the full residual and the inertia of its
+    Hessian at the same state (y, and for the paper's model the multiplier and the adaptive penalty
+    the solve ended with). y₃ ≡ 0 is an equilibrium of the full problem by the z → −z symmetry; the
+    full residual is checked, not assumed.
+
+    Args:
+        msh: the 2D mesh of S; opts: the model (``h``, ``s0``, ``s``, ...), ``prefix`` is suffixed per
+        problem; support: the 3-2-1 support points.
+    """
+
+    def __init__(self, msh, opts: Sheet2DOptions, support) -> None:
+        nopts = dataclasses.replace(opts.newton) if opts.newton else NewtonOptions()
+        nopts.escape_saddles = False
+        self.P = {k: Sheet2D(msh, dataclasses.replace(opts, prefix=f"{opts.prefix}{k}_", newton=nopts), support=support)
+                  for k in ("flat", "full")}
+        for q in self.P.values():
+            q.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=0.0)
+        self.flat, self.full = self.P["flat"], self.P["full"]
+        self.flat.bcs.append(flat_subspace_bc(self.flat))
+        self.comm = msh.comm
+        self._last_h: float | None = None
+
+    def continuation_s(self, target: float, step: float = 0.25) -> list:
+        """From the reference at s₀ (an exact equilibrium) to ``target`` on the flat subspace."""
+        from solver import continuation as cont
+
+        fl = self.flat
+        fl.s.value = fl.opts.s0
+        state = [fl.y] + ([fl.lam] if fl.constrained else [])
+        return cont.continuation(lambda: fl.solve(f"flat s={float(fl.s.value):.3g}"), fl.s, target, state=state,
+                                 step=step, label="flat-s", comm=self.comm)
+
+    def state(self, h: float) -> dict:
+        """Solve the flat state at half-thickness h (from the current one) and certify it on the full space.
+
+        Raises:
+            Sheet2DError: the full residual at the flat state exceeds 10·max(atol, 1e-10).
+        """
+        fl, full = self.flat, self.full
+        t0 = time.perf_counter()
+        if fl.constrained and self._last_h:  # the multiplier scales like the stretching energy (∝ h)
+            fl.lam.x.array[:] *= h / self._last_h
+        fl.h.value = h
+        r = fl.solve(f"flat h={h:.4g}")
+        self._last_h = h
+        full.h.value, full.s.value = h, float(fl.s.value)
+        full.y.x.array[:] = fl.y.x.array
+        if fl.constrained:  # the multiplier and the (adaptive) penalty of the solve: the AL Hessian at that κ
+            full.lam.x.array[:] = fl.lam.x.array
+            full.kappa.value = float(fl.kappa.value)
+        full.update_lifting()
+        rfull = full.newton._residual()
+        tol = 10 * max(full.newton.opts.atol, 1e-10)
+        if not rfull <= tol:
+            raise Sheet2DError(f"h = {h:g}: the flat-subspace state is not an equilibrium of the full problem "
+                               f"(|R| = {rfull:.3e} > {tol:.1e})")
+        neg, null = full.newton.inertia()
+        return {"h": float(h), "negative_eigenvalues": neg, "null_pivots": null, "stable": bool(neg == 0 and null == 0),
+                "negative_eigenvalues_flat_subspace": r.negative_eigenvalues, "full_residual": float(rfull),
+                "newton_iterations": r.iterations, "energy": fl.energies()["total"],
+                "wall_time": time.perf_counter() - t0}
+
+    def num_dofs(self) -> int:
+        return self.flat.num_dofs()
+
+    def destroy(self) -> None:
+        for q in self.P.values():
+            q.destroy()
+
+
 def ribbon_mesh(comm, ell: float, nx: int, ny: int):
     """The ribbon rectangle [0, ell] x [0, 1] (nx even, so that x = ell/2 is a vertex column)."""
     if nx % 2:

@@ -875,7 +875,7 @@ def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, co
     """
     import meshes
     from forms import SphereRibbon
-    from solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+    from solver.sheet2d import Sheet2D, Sheet2DOptions, flat_subspace_bc, ribbon_mesh, ribbon_support
 
     t0 = time.perf_counter()
     if x_levels is None and y_levels is None:
@@ -894,9 +894,7 @@ def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, co
     P = Sheet2D(msh, opts, support=ribbon_support(length))
     if flat:  # the mirror-symmetric subspace of a sheet, y₃ ≡ 0: no buckling modes, a quadratic Newton path
         P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=0.0)
-        Vi, _ = compat.collapse(P.V.sub(2))
-        dofs = dolfinx.fem.locate_dofs_geometrical((P.V.sub(2), Vi), lambda x: np.full(x.shape[1], True))
-        P.bcs.append(dolfinx.fem.dirichletbc(dolfinx.fem.Function(Vi), dofs, P.V.sub(2)))
+        P.bcs.append(flat_subspace_bc(P))
     else:
         ref = SphereRibbon(s0, s, model="free-thickness")
         P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)

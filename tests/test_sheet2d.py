@@ -273,3 +273,46 @@ def test_ribbon_same_on_one_and_two_ranks(comm):
     assert abs(p["midsurface"]["sphere_radius"] / s["midsurface"]["sphere_radius"] - 1) < 1e-6
     assert abs(p["reference"]["errors"]["shape_rms"] - s["reference"]["errors"]["shape_rms"]) < 1e-6
     assert p["stable"] is True and s["stable"] is True
+
+
+@pytest.mark.parametrize("model", ["blended-free", "blended"])
+def test_flat_branch_on_the_flat_subspace_matches_the_full_space_path(model):
+    """``FlatBranch2D`` (flat state solved with y₃ ≡ 0, certified on the full space) against the
+    full-space Newton's own flat branch (continuation in s from the planar reference, no perturbation,
+    no saddle escape: on this short segment it stays planar, z_max = 0 measured): the same energy to
+    solver tolerance and the same inertia on both sides of the threshold. Segment 1×1, 16×15 cells,
+    P2 (lifted Hessian); its bisection (``benchmarks/bench_sheet2d_critical.py``) brackets h_c in
+    [0.01625, 0.01651] (free) and [0.01544, 0.01580] (paper's model): h = 0.0175 is stable and
+    h = 0.0145 unstable for both, with margins ≥ 6 %."""
+    import dataclasses
+
+    from solver import continuation as cont
+    from solver.newton import NewtonOptions
+    from solver.sheet2d import FlatBranch2D, Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+
+    msh = ribbon_mesh(MPI.COMM_WORLD, 1.0, 16, 15)
+    opts = Sheet2DOptions(model=model, h=0.0175, s0=0.5, s=1.0, degree=2, prefix=f"fb2d{model[-4:]}",
+                          newton=NewtonOptions(verbose=False, max_it=400))
+    fb = FlatBranch2D(msh, opts, ribbon_support(1.0))
+    fb.continuation_s(1.0, step=0.5)
+    ref = Sheet2D(msh, dataclasses.replace(opts, prefix=f"fb2dref{model[-4:]}",
+                                           newton=NewtonOptions(verbose=False, max_it=400, escape_saddles=False)),
+                  support=ribbon_support(1.0))
+    ref.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=0.0)
+    ref.s.value = 0.5
+    state = [ref.y] + ([ref.lam] if ref.constrained else [])
+    cont.continuation(lambda: ref.solve("ref s"), ref.s, 1.0, state=state, step=0.5, label="ref-s")
+    for h, stable in ((0.0175, True), (0.0145, False)):
+        st = fb.state(h)
+        if ref.constrained:
+            ref.lam.x.array[:] *= h / float(ref.h.value)
+        ref.h.value = h
+        r = ref.solve("ref h")
+        zmax = MPI.COMM_WORLD.allreduce(float(np.abs(ref.y.x.array.reshape(-1, 3)[:, 2]).max(initial=0.0)), op=MPI.MAX)
+        assert zmax < 1e-10  # the reference path stayed on the flat branch
+        assert st["stable"] is stable and st["negative_eigenvalues"] == r.negative_eigenvalues, (h, st, r)
+        assert st["negative_eigenvalues_flat_subspace"] == 0 and st["full_residual"] < 1e-9
+        E = ref.energies()["total"]
+        assert abs(st["energy"] - E) < 1e-9 * E, (h, st["energy"], E)
+    fb.destroy()
+    ref.destroy()
