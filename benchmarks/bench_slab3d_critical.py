@@ -51,6 +51,9 @@ def main() -> None:
                          "an even number of layers), or on the full space")
     ap.add_argument("--nx", type=int, default=None, help="structured grid: cells along x (with --ny; overrides --size)")
     ap.add_argument("--ny", type=int, default=None, help="structured grid: cells across the width")
+    ap.add_argument("--check", type=float, nargs="+", default=None,
+                    help="instead of a bisection: certify the flat state at these h (after the one at --h-stable), "
+                         "e.g. the ends of a bracket on a finer mesh")
     ap.add_argument("--tag", default="")
     a = ap.parse_args()
     rib = SphereRibbon(0.5, 1.0)
@@ -106,11 +109,18 @@ def main() -> None:
     hi = evaluate(a.h_stable)
     if not hi["stable"]:
         raise SystemExit(f"flat is not stable at h = {a.h_stable}: raise --h-stable")
-    lo = evaluate(a.h_unstable)
-    if lo["stable"]:
+    if a.check:
+        for h in a.check:
+            evaluate(h)
+        stable = [st["h"] for st in states if st["stable"]]
+        unstable = [st["h"] for st in states if not st["stable"]]
+        a.h_unstable = max(unstable) if unstable else float("nan")
+        a.h_stable = min(stable)
+    lo = evaluate(a.h_unstable) if not a.check else None
+    if lo is not None and lo["stable"]:
         raise SystemExit(f"flat is stable at h = {a.h_unstable}: lower --h-unstable")
     h_hi, h_lo = a.h_stable, a.h_unstable
-    while h_hi / h_lo > 1 + a.rtol:
+    while not a.check and h_hi / h_lo > 1 + a.rtol:
         hm = float(np.sqrt(h_hi * h_lo))
         st = evaluate(hm)
         if st["stable"]:

@@ -900,7 +900,16 @@ def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, co
         P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
     t_setup = time.perf_counter() - t0
     t1 = time.perf_counter()
-    res = P.solve("lift2d sheet")
+    if flat:  # continuation in s from the reference (an exact equilibrium at s0): the direct jump to s from
+        # the reference failed on the full ribbon at h = 0.0259 (3 negative pivots at every shift)
+        from solver import continuation as cont
+
+        P.s.value = s0
+        steps = cont.continuation(lambda: P.solve(f"lift2d sheet (flat) s={float(P.s.value):.3g}"), P.s, s,
+                                  state=[P.y], step=0.25, label="lift2d flat-s", comm=comm)
+        res = dataclasses.replace(steps[-1], iterations=sum(st.iterations for st in steps))
+    else:
+        res = P.solve("lift2d sheet")
     wall = time.perf_counter() - t1
     rec = {"model": "2d-blended-free", "curvature": getattr(P, "curvature", opts.curvature), "cells": cells,
            "dofs": P.num_dofs(), "newton_iterations": res.iterations,

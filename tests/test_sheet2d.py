@@ -275,6 +275,12 @@ def test_ribbon_same_on_one_and_two_ranks(comm):
     assert p["stable"] is True and s["stable"] is True
 
 
+#: FlatBranch2D energies at h = 0.0175, 0.0145 (segment 1x1, 16x15), serial run: the parallel check's reference
+FLAT2D_SERIAL = {"blended-free": (0.09540122445133475, 0.07904672686928253),
+                 "blended": (0.09562457574572675, 0.07923178935133382)}
+
+
+@pytest.mark.mpi
 @pytest.mark.parametrize("model", ["blended-free", "blended"])
 def test_flat_branch_on_the_flat_subspace_matches_the_full_space_path(model):
     """``FlatBranch2D`` (flat state solved with y₃ ≡ 0, certified on the full space) against the
@@ -283,7 +289,8 @@ def test_flat_branch_on_the_flat_subspace_matches_the_full_space_path(model):
     solver tolerance and the same inertia on both sides of the threshold. Segment 1×1, 16×15 cells,
     P2 (lifted Hessian); its bisection (``benchmarks/bench_sheet2d_critical.py``) brackets h_c in
     [0.01625, 0.01651] (free) and [0.01544, 0.01580] (paper's model): h = 0.0175 is stable and
-    h = 0.0145 unstable for both, with margins ≥ 6 %."""
+    h = 0.0145 unstable for both, with margins ≥ 6 %. Under mpirun -n 2 the energies also equal the
+    serial run's (FLAT2D_SERIAL, 1 rank, dolfinx 0.5.2) to 1e-9 relative."""
     import dataclasses
 
     from solver import continuation as cont
@@ -302,7 +309,7 @@ def test_flat_branch_on_the_flat_subspace_matches_the_full_space_path(model):
     ref.s.value = 0.5
     state = [ref.y] + ([ref.lam] if ref.constrained else [])
     cont.continuation(lambda: ref.solve("ref s"), ref.s, 1.0, state=state, step=0.5, label="ref-s")
-    for h, stable in ((0.0175, True), (0.0145, False)):
+    for (h, stable), E_serial in zip(((0.0175, True), (0.0145, False)), FLAT2D_SERIAL[model]):
         st = fb.state(h)
         if ref.constrained:
             ref.lam.x.array[:] *= h / float(ref.h.value)
@@ -314,5 +321,6 @@ def test_flat_branch_on_the_flat_subspace_matches_the_full_space_path(model):
         assert st["negative_eigenvalues_flat_subspace"] == 0 and st["full_residual"] < 1e-9
         E = ref.energies()["total"]
         assert abs(st["energy"] - E) < 1e-9 * E, (h, st["energy"], E)
+        assert abs(st["energy"] - E_serial) < 1e-9 * E_serial, (h, st["energy"], E_serial)
     fb.destroy()
     ref.destroy()

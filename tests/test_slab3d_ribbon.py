@@ -21,6 +21,8 @@ import pytest
 
 from solver.slab3d import SlabError, SlabOptions, ribbon_problem
 
+#: flat-state energies of the mirror test (h = 0.02, 0.012), serial run (the parallel check's reference)
+MIRROR_FLAT_SERIAL = (0.10903019779871034, 0.0654181190193201)
 #: coarse regression setting and the values measured for it (docs/solver3d.md, refinement study)
 COARSE = {"length": 3.0, "size": 0.2, "layers": 1, "h": 0.01}  # P3 (the demo's default degree), lift2d start
 
@@ -40,6 +42,7 @@ def test_flat_state_loses_stability_between_the_measured_bracket():
     prob.destroy()
 
 
+@pytest.mark.mpi
 def test_mirror_subspace_flat_state_is_the_full_space_flat_state():
     """The flat state solved on the mirror-symmetric subspace (u₃ = 0 on the mid-plane) is an
     equilibrium of the full problem (full residual at the Newton tolerance), the subspace has no
@@ -49,7 +52,8 @@ def test_mirror_subspace_flat_state_is_the_full_space_flat_state():
     this mesh: it lands on a curved minimum), which is why the subspace solve exists. P3, segment 1×1,
     size 0.25, 2 layers; on the finer study mesh (size 0.1) h_c ∈ [0.01617, 0.01674]
     (benchmarks/results/thickness_p3); this mesh keeps h = 0.02 stable and h = 0.012 unstable
-    (measured 0 and 2 negative pivots)."""
+    (measured 0 and 2 negative pivots). Also under mpirun -n 2: the energies equal the serial run's
+    (MIRROR_FLAT_SERIAL, measured on 1 rank, dolfinx 0.5.2) to 1e-9 relative (solver tolerance)."""
     opts = dict(h=0.02, degree=3, perturbation=0.0, verbose=False)
     prob = ribbon_problem(1.0, 0.25, 2, SlabOptions(**opts, prefix="mirrorflat_"))
     prob.start_flat()
@@ -61,6 +65,8 @@ def test_mirror_subspace_flat_state_is_the_full_space_flat_state():
         assert st["full_residual"] <= 10 * prob.newton.opts.atol and st["midsurface_z_span"] < 1e-12
     assert thick["stable"] and thick["negative_eigenvalues"] == 0
     assert not thin["stable"] and thin["negative_eigenvalues"] >= 1
+    for st, E in zip((thick, thin), MIRROR_FLAT_SERIAL):
+        assert abs(st["energy"] - E) < 1e-9 * E, (st["energy"], E)
     prob.destroy()
     # the full-space Newton's flat branch at h = 0.02 (stable: it stays flat), by continuation in s
     ref = ribbon_problem(1.0, 0.25, 2, SlabOptions(**opts, prefix="mirrorflatref_"))
