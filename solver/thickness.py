@@ -105,7 +105,7 @@ class StudyConfig:
         al_tol3d: max |J − 1| of the 3D constraint quantity (centroid value P2, cell mean P3).
     """
 
-    hs: Sequence[float] = (0.03, 0.02, 0.014, 0.01, 0.007, 0.005, 0.0035)
+    hs: Sequence[float] = (0.03, 0.02, 0.014, 0.01, 0.007, 0.005, 0.0035, 0.0025)
     length: float | None = 1.0
     s0: float = 0.5
     s: float = 1.0
@@ -1045,9 +1045,10 @@ def segment_check(out: str | Path, h: float, cfg: StudyConfig, comm=MPI.COMM_WOR
 
     Solves, at the study's mesh size for h, the 3D slab and the free-thickness 2D model on segments
     of several lengths (default: 3D on L and 2L; 2D also on the full ribbon ℓ — a full 3D ribbon
-    at the study's resolution is ~10× the dofs of L = 1, beyond this machine), and reports E/A, R,
-    the 3D − 2D energy difference per length and the wall-time ratios. Points are stored like the
-    study's (resumable)."""
+    at the study's resolution is ~10× the dofs of L = 1, beyond this machine), and reports E/A, the
+    energy above the stretching minimum (E/A − h f₁min, free), R (vertex fit) and Rg (the fit on a
+    41×41 grid of [0, L]×[0, 1], as in the study's tables), the 3D − 2D energy difference per area
+    and the wall-time ratios. Points are stored like the study's (resumable)."""
     out = Path(out)
     store = PointStore(out)
     ell = SphereRibbon(cfg.s0, cfg.s).ell
@@ -1072,6 +1073,7 @@ def segment_check(out: str | Path, h: float, cfg: StudyConfig, comm=MPI.COMM_WOR
     res = {}
     if comm.rank == 0:
         rows = []
+        f1min = float(min_stretching_density(cfg.s0, cfg.s, FREE_THICKNESS))
         allL = sorted({Lk for (_, Lk, _, _) in specs.values()})
         t_ref = {}
         for Lk in allL:
@@ -1081,7 +1083,10 @@ def segment_check(out: str | Path, h: float, cfg: StudyConfig, comm=MPI.COMM_WOR
                     continue
                 p = pts[key]
                 row[f"E/A {m}"] = p["energy"]["per_area"]
+                row[f"excess/A {m}"] = p["energy"]["per_area"] - h * f1min
                 row[f"R {m}"] = p["midsurface"].get("sphere_radius")
+                ref, X = read_midsurface(store.folder(key) / "midsurface.csv")
+                row[f"Rg {m}"] = _grid_radius(ref, X, Lk)
                 row[f"dofs {m}"] = sum(v for v in p["dofs"].values() if isinstance(v, (int, float)))
                 t = p["wall_time_s"]["total"]
                 t_ref.setdefault(m, t)

@@ -151,7 +151,7 @@ def test_rerun_skips_finished_points(quick, capsys):
 def test_full_study(tmp_path):
     """The full P3 study (benchmark-sized, ≥ 2 h serial): the committed results' conclusions hold.
 
-    3D → free-thickness at O(h³) (|E3d − E_free|/A < 0.02 h³f₃ once curved; measured ≤ 7.6e-3);
+    3D → free-thickness at O(h³) (|E3d − E_free|/A < 0.02 h³f₃ once curved; measured ≤ 1.3e-2, at h = 0.0025);
     each 3D refinement changes E/A by < 1 % of the 3D − paper gap (measured ≤ 5.6e-5) and the
     3D critical thickness lies within 25 % of the 2D one (measured 0.0165 vs 0.0191: −14 %)."""
     from solver.thickness import StudyConfig, run_study
