@@ -153,7 +153,9 @@ def eval_on_other_mesh(f: dolfinx.fem.Function, points: np.ndarray, comm) -> np.
     cells (``compat.eval_points``), and a sum-reduction over ranks (averaging points found by
     several ranks, on partition boundaries) returns each rank its own rows. Collective; the same
     on dolfinx 0.5 and 0.9 (dolfinx ≥ 0.8's ``interpolate_nonmatching`` needs meshes of the same
-    dimension, which a 2D sheet and its 3D slab are not). Raises if a point lies outside f's mesh.
+    dimension, which a 2D sheet and its 3D slab are not). A point found nowhere but within 1e-10 of the
+    bounding box of f's mesh (round-off at a boundary, measured: ζ = −1.0000000000000002 on P3 nodes) is
+    clipped to the box and evaluated there. Raises if a point lies outside f's mesh.
     """
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
     counts = comm.allgather(len(pts))
@@ -165,6 +167,21 @@ def eval_on_other_mesh(f: dolfinx.fem.Function, points: np.ndarray, comm) -> np.
     cnt = np.zeros(len(found))
     comm.Allreduce(val, tot)
     comm.Allreduce(found.astype(np.float64), cnt)
+    miss = cnt == 0
+    if np.any(miss):  # round-off outside the source mesh (a P3 node at ζ = −1 − 2e-16): clip to its box, retry
+        xg = f.function_space.mesh.geometry.x
+        lo = np.array([comm.allreduce(float(xg[:, i].min()) if len(xg) else np.inf, op=MPI.MIN) for i in range(3)])
+        hi = np.array([comm.allreduce(float(xg[:, i].max()) if len(xg) else -np.inf, op=MPI.MAX) for i in range(3)])
+        tol = 1e-10 * max(float(np.max(hi - lo)), 1.0)
+        q = allpts[miss]
+        near = np.all((q >= lo - tol) & (q <= hi + tol), axis=1)
+        loc2 = compat.eval_points(f, np.clip(q, lo, hi))
+        ok2 = ~np.isnan(loc2[:, 0]) & near
+        val2, cnt2 = np.where(ok2[:, None], loc2, 0.0), ok2.astype(np.float64)
+        tot2, c2 = np.zeros_like(val2), np.zeros(len(q))
+        comm.Allreduce(val2, tot2)
+        comm.Allreduce(cnt2, c2)
+        tot[miss], cnt[miss] = tot2, c2
     if np.any(cnt == 0):
         bad = allpts[np.argmax(cnt == 0)]
         raise SlabError(f"{int((cnt == 0).sum())} points lie outside the mesh of {f.name!r} (first: {bad.tolist()})")

@@ -18,7 +18,7 @@ from mpi4py import MPI
 
 import meshes
 from solver import compat
-from solver.slab3d import SlabOptions, SlabProblem, eval_on_other_mesh, ribbon_problem, solve_ribbon
+from solver.slab3d import SlabError, SlabOptions, SlabProblem, eval_on_other_mesh, ribbon_problem, solve_ribbon
 
 
 def _quadratic(x):
@@ -38,6 +38,15 @@ def test_cross_mesh_evaluation_and_isochoric_lift_of_an_affine_sheet():
     X = np.column_stack([X[:, 0], X[:, 1], 0 * X[:, 0]])
     vals = eval_on_other_mesh(q, X, comm)
     assert np.abs(vals - _quadratic(X.T).T).max() < 1e-12
+    # round-off outside the source mesh (1e-13 beyond its edge; dolfinx finds ≤ 1e-15 itself, P3 nodes of a
+    # long slab were measured 2e-15 outside): clipped and evaluated;
+    # a point really outside (1e-3) is an error that names it
+    edge = np.array([[1.0 + 1e-13, 0.5, 0.0], [0.5, -1e-13, 0.0]]) if comm.rank == 0 else np.zeros((0, 3))
+    vals = eval_on_other_mesh(q, edge, comm)
+    if comm.rank == 0:
+        assert np.abs(vals - _quadratic(np.clip(edge, 0, 1).T).T).max() < 1e-12
+    with pytest.raises(SlabError, match="outside the mesh"):
+        eval_on_other_mesh(q, np.array([[1.001, 0.5, 0.0]]) if comm.rank == 0 else np.zeros((0, 3)), comm)
     a, b = 1.2, 0.9
     q.interpolate(lambda x: np.vstack([a * x[0], b * x[1], 0 * x[0]]))
     info = prob.start_from_sheet(q)
