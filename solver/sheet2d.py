@@ -723,12 +723,16 @@ class FlatBranch2D:
         self._last_h = h
         full.h.value, full.s.value = h, float(fl.s.value)
         full.y.x.array[:] = fl.y.x.array
+        if getattr(full, "y_lag", None) is not None:  # the lagged C0-IP moment: at the converged state, y_lag = y
+            full.y_lag.x.array[:] = fl.y.x.array
+            full.y_lag.x.scatter_forward()
         if fl.constrained:  # the multiplier and the (adaptive) penalty of the solve: the AL Hessian at that κ
             full.lam.x.array[:] = fl.lam.x.array
             full.kappa.value = float(fl.kappa.value)
         full.update_lifting()
         rfull = full.newton._residual()
-        tol = 10 * max(full.newton.opts.atol, 1e-10)
+        lagged = full.bending and full.curvature == "c0ip"  # converged only to the outer loop's lag_tol
+        tol = 10 * max(full.newton.opts.atol, 1e-10) * (100 if lagged else 1)
         if not rfull <= tol:
             raise Sheet2DError(f"h = {h:g}: the flat-subspace state is not an equilibrium of the full problem "
                                f"(|R| = {rfull:.3e} > {tol:.1e})")
