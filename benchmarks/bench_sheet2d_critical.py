@@ -6,7 +6,8 @@ compressed iterates are negative: the shift sticks at ~1.2, measured), so each f
 with y₃ = 0 as Dirichlet data on every y₃ dof (``sheet2d`` problem "flat"), and its stability is the
 inertia of the Hessian of a second problem on the same mesh with the 3-2-1 support only ("full"),
 evaluated at that state (``solver.sheet2d.FlatBranch2D``). The full residual there must vanish
-(checked): y₃ ≡ 0 is an equilibrium of the full problem by the z → −z symmetry. Bisection in log h.
+(checked): y₃ ≡ 0 is an equilibrium of the full problem by the z → −z symmetry. Bisection in log h
+(the h-study's ``solver.thickness._bisect``).
 
     .venv/bookworm/bin/python benchmarks/bench_sheet2d_critical.py --nx 110 --ny 44 --model blended-free
 
@@ -26,6 +27,7 @@ from forms import SphereRibbon
 from solver.mpiutils import print0
 from solver.newton import NewtonOptions
 from solver.sheet2d import FlatBranch2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+from solver.thickness import _bisect  # the study's bisection in log h (widens the bracket if needed)
 
 
 def main() -> None:
@@ -58,25 +60,17 @@ def main() -> None:
                f"its {st['newton_iterations']}, {st['wall_time']:.0f} s", comm=comm)
         return st["stable"]
 
-    if not evaluate(a.h_stable):
-        raise SystemExit(f"flat is not stable at h = {a.h_stable}: raise --h-stable")
-    if evaluate(a.h_unstable):
-        raise SystemExit(f"flat is stable at h = {a.h_unstable}: lower --h-unstable")
-    hi, lo = a.h_stable, a.h_unstable
-    while hi / lo > 1 + a.rtol:
-        hm = float(np.sqrt(hi * lo))
-        if evaluate(hm):
-            hi = hm
-        else:
-            lo = hm
+    res = _bisect(evaluate, a.h_unstable, a.h_stable, a.rtol, lambda m: print0(m, comm=comm))  # widens if needed
+    if res["bracket"] is None:
+        raise SystemExit("no bracket: flat is stable (or unstable) over the whole range searched")
+    lo, hi = res["bracket"]
     out = {"model": a.model, "length": L, "cells": [a.nx, a.ny], "degree": 2, "dofs": fb.num_dofs(),
            "ranks": comm.size, "h_critical_bracket": [lo, hi], "h_critical": float(np.sqrt(lo * hi)),
            "states": sorted(states, key=lambda d: d["h"]), "wall_time_s": time.perf_counter() - t0}
     print0(f"critical thickness ({a.model}): h_c in [{lo:.5g}, {hi:.5g}]  ({out['wall_time_s']:.0f} s)", comm=comm)
     if comm.rank == 0:
-        res = Path(__file__).parent / "results"
         tag = a.tag or f"{a.model}_L{L:.3g}_{a.nx}x{a.ny}"
-        (res / f"sheet2d_critical_{tag}.json").write_text(json.dumps(out, indent=1, default=float) + "\n")
+        (Path(__file__).parent / "results" / f"sheet2d_critical_{tag}.json").write_text(json.dumps(out, indent=1, default=float) + "\n")
     fb.destroy()
 
 
