@@ -295,6 +295,10 @@ class InertiaNewton:
         except PETSc.Error:
             return False, -1, -1
 
+    def residual_norm(self) -> float:
+        """‖∇E‖ at the current u (rows of the Dirichlet dofs excluded), e.g. to check a state found by another solve."""
+        return self._residual()
+
     def inertia(self) -> tuple[int, int]:
         """(negative, null) pivots of the unshifted Hessian at the current u."""
         self._hessian()

@@ -730,7 +730,7 @@ class FlatBranch2D:
             full.lam.x.array[:] = fl.lam.x.array
             full.kappa.value = float(fl.kappa.value)
         full.update_lifting()
-        rfull = full.newton._residual()
+        rfull = full.newton.residual_norm()
         lagged = full.bending and full.curvature == "c0ip"  # converged only to the outer loop's lag_tol
         tol = 10 * max(full.newton.opts.atol, 1e-10) * (100 if lagged else 1)
         if not rfull <= tol:

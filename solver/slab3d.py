@@ -707,7 +707,7 @@ class SlabProblem:
         res = self.solve_al(label or f"flat h={h:.4g}", mirror=mirror)
         out: dict = {}
         if mirror:
-            full = self.newton._residual()
+            full = self.newton.residual_norm()
             if not full <= 10.0 * self.newton.opts.atol:
                 raise SlabError(f"the mirror-symmetric flat state at h = {h:g} is not an equilibrium of the full "
                                 f"problem: |R| = {full:.3e} > 10·atol = {10 * self.newton.opts.atol:.3e} "
