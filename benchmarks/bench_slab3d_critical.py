@@ -30,6 +30,7 @@ from mpi4py import MPI
 from forms import SphereRibbon
 from solver.mpiutils import print0
 from solver.slab3d import SlabOptions, ribbon_problem, sheet2d_ribbon
+from solver.thickness import _bisect
 
 
 def main() -> None:
@@ -106,27 +107,18 @@ def main() -> None:
                + f"{st['wall_time_state']:.0f} s (total {st['wall_time']:.0f} s)")
         return st
 
-    hi = evaluate(a.h_stable)
-    if not hi["stable"]:
-        raise SystemExit(f"flat is not stable at h = {a.h_stable}: raise --h-stable")
-    if a.check:
+    if a.check:  # certify the listed states only; the bracket is what they show
+        if not evaluate(a.h_stable)["stable"]:
+            raise SystemExit(f"flat is not stable at h = {a.h_stable}: raise --h-stable")
         for h in a.check:
             evaluate(h)
-        stable = [st["h"] for st in states if st["stable"]]
-        unstable = [st["h"] for st in states if not st["stable"]]
-        a.h_unstable = max(unstable) if unstable else float("nan")
-        a.h_stable = min(stable)
-    lo = evaluate(a.h_unstable) if not a.check else None
-    if lo is not None and lo["stable"]:
-        raise SystemExit(f"flat is stable at h = {a.h_unstable}: lower --h-unstable")
-    h_hi, h_lo = a.h_stable, a.h_unstable
-    while not a.check and h_hi / h_lo > 1 + a.rtol:
-        hm = float(np.sqrt(h_hi * h_lo))
-        st = evaluate(hm)
-        if st["stable"]:
-            h_hi = hm
-        else:
-            h_lo = hm
+        h_lo = max((st["h"] for st in states if not st["stable"]), default=float("nan"))
+        h_hi = min(st["h"] for st in states if st["stable"])
+    else:  # the h-study's bisection in log h (evaluates --h-stable first; widens the bracket if needed)
+        res = _bisect(lambda h: evaluate(h)["stable"], a.h_unstable, a.h_stable, a.rtol, print0)
+        if res["bracket"] is None:
+            raise SystemExit("no bracket: flat is stable (or unstable) over the whole range searched")
+        h_lo, h_hi = res["bracket"]
     out = {"length": L, "size": None if lv else a.size, "cells": [a.nx, a.ny] if lv else None, "layers": a.layers,
            "flat_solve": "mirror" if mirror else "full", "kappa": a.kappa, "degree": opts.degree, "start": a.start,
            "quadrature": opts.quadrature, "dofs": prob.dofs(),
