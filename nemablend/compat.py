@@ -307,8 +307,20 @@ def interpolation_points(V):
     return pts() if callable(pts) else pts
 
 
+def _expression_domain(e: ufl.core.expr.Expr):
+    """The mesh domain of a UFL expression, None for a constant one (``extract_unique_domain`` in newer UFL)."""
+    find = getattr(ufl.domain, "extract_unique_domain", None)
+    return find(e) if find is not None else e.ufl_domain()
+
+
 def expression(e: ufl.core.expr.Expr, V) -> dolfinx.fem.Expression:
-    """An Expression evaluable at V's interpolation points (for ``Function.interpolate``)."""
+    """An Expression evaluable at V's interpolation points (for ``Function.interpolate``).
+
+    A constant expression (a uniform director) has no domain, which dolfinx's Expression needs: it
+    gets V's mesh through a zero-valued ``Constant`` term (UFL would fold a literal 0 away)."""
+    if _expression_domain(e) is None and len(e.ufl_shape) <= 1:
+        zero = dolfinx.fem.Constant(V.mesh, 0.0) * ufl.SpatialCoordinate(V.mesh)[0]
+        e = e + (ufl.as_vector([zero] * e.ufl_shape[0]) if e.ufl_shape else zero)
     canonical_domain(V.mesh)
     canonical_domain(e)
     return dolfinx.fem.Expression(e, interpolation_points(V), **{_EXPR_JIT_KEY: jit_options()})
