@@ -35,6 +35,8 @@ from __future__ import annotations
 
 from typing import Any, Optional
 
+import numpy as np
+
 from .backend import ops_for
 
 AREA_PRESERVING = "area-preserving"
@@ -96,6 +98,13 @@ def _is_symbolic(*xs: Any) -> bool:
     return any(type(x).__module__.split(".")[0] == "sympy" for x in xs)
 
 
+def _per_point(v: Any, ops) -> Any:
+    """A per-point numpy scalar (shape (n,)) made to scale (n, 2, 2) tensors; anything else unchanged."""
+    if ops.name == "numpy" and np.ndim(v) > 0:
+        return np.asarray(v)[..., None, None]
+    return v
+
+
 def C0(m: Any, s0: Any, s: Any) -> Any:
     """Minimiser of the stretching energy under ``det C = 1``, eq. C_stationary.
 
@@ -103,7 +112,7 @@ def C0(m: Any, s0: Any, s: Any) -> Any:
     (``(..., 2)`` arrays are batched).
     """
     ops = ops_for(m, s0, s)
-    l2 = lambda1(s0, s) ** 2
+    l2 = _per_point(lambda1(s0, s) ** 2, ops)
     mp = ops.perp(m)
     return l2 * ops.outer(m, m) + ops.outer(mp, mp) / l2
 
@@ -113,7 +122,7 @@ def C_free(m: Any, s0: Any, s: Any) -> Any:
     ops = ops_for(m, s0, s)
     lm, lp, _ = free_thickness_stretches(s0, s)
     mp = ops.perp(m)
-    return lm ** 2 * ops.outer(m, m) + lp ** 2 * ops.outer(mp, mp)
+    return _per_point(lm ** 2, ops) * ops.outer(m, m) + _per_point(lp ** 2, ops) * ops.outer(mp, mp)
 
 
 def C_optimal(m: Any, s0: Any, s: Any, model: str = AREA_PRESERVING) -> Any:
