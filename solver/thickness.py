@@ -143,7 +143,9 @@ class StudyConfig:
             raise ValueError(f"hs must be positive half-thicknesses, got {list(self.hs)}")
         bad = [m for m in self.models if m not in ALL_MODELS]
         if bad:
-            raise ValueError(f"unknown models {bad}; choose from {ALL_MODELS}")
+            from nemablend.solver.errors import UserError
+
+            raise UserError(f"--models {' '.join(bad)}: the ribbon study solves {', '.join(ALL_MODELS)}")
         if self.length is not None and not (0 < self.length):
             raise ValueError(f"length must be positive, got {self.length}")
         if self.layers < 1 or self.crit_layers < 2 or self.crit_layers % 2:
@@ -1169,14 +1171,22 @@ QUICK = dict(hs=(0.01, 0.007), size_fixed=0.14, size2d_fixed=0.07, refine=False,
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The arguments of ``nemablend study thickness`` and of ``demos/thickness_study.py``."""
     ap.add_argument("scene", nargs="?", default=None,
-                    help="a ribbon scene (built-in name or TOML file) giving s0, s and the segment length; "
-                         "default: the ribbon segment L = 1 at s0 = 0.5, s = 1")
+                    help="a scene (built-in name or TOML file); the sphere ribbon (ribbon domain and director, "
+                         "uniform s > s0) gets the study with the closed-form comparisons, any other scene the "
+                         "scene study (3D against the 2D models through nemablend solve's path); default: the "
+                         "ribbon segment L = 1 at s0 = 0.5, s = 1")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the scene (as for nemablend solve)")
     ap.add_argument("--out", default="results/thickness", help="study folder (points are reused when rerun)")
     ap.add_argument("--hs", type=float, nargs="+", default=None, help="half-thicknesses (default 0.03 … 0.0025)")
     ap.add_argument("--length", default="1.0", help="segment length L, or 'full' for the ribbon's ℓ")
-    ap.add_argument("--models", nargs="+", default=list(ALL_MODELS), choices=list(ALL_MODELS))
+    ap.add_argument("--models", nargs="+", default=None, metavar="MODEL",
+                    help=f"models to solve (ribbon study: {', '.join(ALL_MODELS)}; scene study: any scene model "
+                         f"but 3d-area, default 3d 2d-blended-free 2d-blended-free-relaxed 2d-blended)")
+    ap.add_argument("--levels", type=float, nargs="+", default=None,
+                    help="scene study: in-plane size factors of the mesh refinement (default 1 0.5)")
+    ap.add_argument("--continuation-step", type=float, default=None,
+                    help="scene study: the continuation step of every point (default: the scene's)")
     ap.add_argument("--p2-legacy", action="store_true",
                     help="the first study's 3D discretisation (P2, q = 2, sphere start, size 0.5√(hR)): locks in bending")
     ap.add_argument("--degree3d", type=int, default=None, choices=(2, 3), help="3D Lagrange degree (default 3)")
@@ -1198,6 +1208,15 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--quick", action="store_true", help="the CI-sized study: h = 0.01, 0.007, 3D P3 size 0.14, 2D size 0.07, "
                     "no stretch model, no bisection/refinement")
     ap.add_argument("--analyse-only", action="store_true", help="only recompute tables/figures from stored points")
+
+
+def is_sphere_ribbon(name_or_file: str, overrides: Sequence[str] = ()) -> bool:
+    """Whether a scene is the sphere ribbon (this module's study) rather than any other scene (``solver.hstudy``)."""
+    from nemablend.solver import scene as scn
+
+    sc = scn.load(name_or_file, list(overrides))
+    return (sc.domain.kind == "ribbon" and sc.director.kind == "ribbon" and sc.uniform_activation
+            and sc.s > sc.s0)
 
 
 def scene_settings(name_or_file: str, overrides: Sequence[str] = ()) -> dict:
@@ -1230,7 +1249,7 @@ def config_from_args(a: argparse.Namespace) -> StudyConfig:
     kw["length"] = None if str(a.length) == "full" else float(a.length)
     if getattr(a, "scene", None):
         kw.update(scene_settings(a.scene, a.overrides))
-    if not a.quick or a.models != list(ALL_MODELS):
+    if a.models is not None:
         kw["models"] = tuple(a.models)
     for name in ("degree3d", "quadrature3d", "start3d", "size_factor", "size_max", "layers", "kappa", "crit_size",
                  "crit_rtol"):
@@ -1265,6 +1284,15 @@ def main(args: argparse.Namespace | Sequence[str] | None = None, rest: Sequence[
         args = ap.parse_args(list(args) if args is not None else None)
     elif rest:
         raise SystemExit(f"nemablend study thickness: unrecognised arguments {list(rest)}")
+    if args.scene and not is_sphere_ribbon(args.scene, args.overrides):
+        from nemablend.solver import hstudy
+
+        args.models_given = args.models is not None
+        return hstudy.main(args)
+    for name in ("levels", "continuation_step"):
+        if getattr(args, name) is not None:
+            raise SystemExit(f"nemablend study thickness: --{name.replace('_', '-')} is an option of the scene study "
+                             "(scenes other than the sphere ribbon)")
     cfg = config_from_args(args)
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()

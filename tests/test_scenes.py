@@ -115,6 +115,9 @@ SMALL = {
     "cone": ["domain.size=0.3", "director.core_radius=0.15", "h=0.02", "continuation.step=1.0"],
     "spiral": ["domain.size=0.3", "director.core_radius=0.15", "h=0.02", "continuation.step=1.0"],
     "anticone": ["domain.size=0.3", "director.core_radius=0.15", "h=0.02", "continuation.step=1.0"],
+    # a 3D slab on a rectangle with a uniform director and a field s(x); the 2D model on the other strip
+    "graded-strip": ["h=0.1", "domain.size=0.34", "continuation.step=1.0"],
+    "graded-strip-along": ["model=2d-blended-free", "h=0.1", "domain.size=0.2", "continuation.step=0.5"],
 }
 SPEC_KEYS = ("scene", "model", "h", "s0", "s", "versions", "ranks", "dofs", "wall_time_s", "continuation_steps",
              "newton_iterations", "converged", "failure", "stable", "negative_eigenvalues", "flat", "energy",
@@ -165,7 +168,7 @@ def test_every_builtin_scene_solves_serially_and_on_two_ranks(name, tmp_path):
         assert s1["energy"]["stretching"] > ref["energy"]["stretching"] * (1 - 1e-3)
     elif name in ("cone", "spiral", "anticone"):  # the closed-form cone (forms.defects), computed only for them
         assert s1["reference"]["prediction"]["kind"] == ("excess cone" if name == "anticone" else "cone")
-    else:  # the heated ribbon has no closed form
+    else:  # the heated ribbon and the graded strips have no closed-form reference in the summary
         assert s1["reference"] is None
 
 
