@@ -39,7 +39,7 @@ from .energies import (AREA_PRESERVING, MODELS, C_optimal, bending_density_f3,
                        lambda1 as _lambda1, min_stretching_density, rho as _rho)
 
 __all__ = ["DefectCone", "spiral_director", "alpha_flat_deg", "charge_gaussian_curvature",
-           "econe_small_excess", "econe_elastica", "fit_cone", "fold_spectrum"]
+           "econe_small_excess", "econe_elastica", "fit_cone", "fold_spectrum", "gauss_bonnet_measure"]
 
 #: |c_tt - 1| below which a defect is reported as flat
 FLAT_TOL = 1e-12
@@ -441,3 +441,79 @@ def fold_spectrum(theta: np.ndarray, height: np.ndarray, nmax: int = 8) -> dict:
     c, *_ = np.linalg.lstsq(A, z, rcond=None)
     amp = np.r_[abs(c[0]), np.hypot(c[1::2], c[2::2])]
     return {"amplitudes": amp, "n_folds": int(2 + np.argmax(amp[2:]))}
+
+
+def gauss_bonnet_measure(ref_xy: np.ndarray, def_xyz: np.ndarray, a: float, b: float,
+                         samples: int = 512) -> dict:
+    r"""Curvature bookkeeping of a computed mid-surface in the reference annulus ``a < r < b``.
+
+    Input: the mesh vertices (reference ``(N, 2)``, deformed ``(N, 3)``); the surface between them is
+    the C¹ piecewise-cubic (Clough-Tocher) interpolant of the vertex positions on the reference
+    Delaunay triangulation, the reference circles ``r = c`` are sampled at ``samples`` angles and
+    differentiated spectrally (they are periodic).  Three measurements, independent in what they use:
+
+    * ``K_integral_polyhedral``: ``∫_{a<r<b} K dA`` as the sum of the angle defects
+      ``2π − Σ(angles)`` of the deformed vertex polyhedron at the vertices with ``a < r < b``
+      (discrete Gauss-Bonnet: the polyhedron's curvature sits at its vertices);
+    * ``kg_integral``: ``∮ k_g ds`` of the images of the circles ``r = a`` and ``r = b``,
+      ``k_g ds = (dT/dθ)·(N × T) dθ`` with the unit tangent ``T`` and the surface normal ``N``
+      (``∂_r y × ∂_θ y``), and from them ``deficit_kg = 2π − ∮ k_g ds`` per circle and
+      ``K_integral_gauss_bonnet = ∮_{r=a} k_g − ∮_{r=b} k_g`` (Gauss-Bonnet on the annulus, both
+      circles counter-clockwise);
+    * ``deficit_length = 2π − (L_b − L_a)/d``: the lengths ``L`` of the two image circles and their
+      distance ``d`` (mean over the outer circle of the distance to the inner one).  On any
+      generalised cone (straight generators from the tip: cone, flat sheet, e-cone) the circle at
+      distance ``ρ`` from the tip has length ``Θ ρ``, ``Θ`` the total angle, and the shortest
+      distance between two of them is ``ρ_b − ρ_a`` along a generator: no fit and no apex needed.
+
+    For an ideal cone all three K integrals are 0 and both deficits equal ``2π(1 − sin β)``.
+
+    Returns:
+        dict with the keys above, ``lengths`` ``[L_a, L_b]``, ``distance`` ``d``, ``vertices`` (the
+        number in the annulus), ``samples``.
+    """
+    from scipy.interpolate import CloughTocher2DInterpolator
+    from scipy.spatial import Delaunay
+
+    ref = np.asarray(ref_xy, float)[:, :2]
+    X = np.asarray(def_xyz, float)
+    tri = Delaunay(ref)
+    T = tri.simplices
+    P = X[T]  # (ntri, 3 corners, 3)
+    sumang = np.zeros(len(ref))
+    for i in range(3):
+        u, v = P[:, (i + 1) % 3] - P[:, i], P[:, (i + 2) % 3] - P[:, i]
+        np.add.at(sumang, T[:, i], np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), (u * v).sum(1)))
+    r = np.hypot(ref[:, 0], ref[:, 1])
+    inside = (r > a) & (r < b)
+    f = CloughTocher2DInterpolator(tri, X)
+    th = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+    k = np.fft.fftfreq(samples, 1.0 / samples)[:, None]
+
+    def curve(c: float) -> np.ndarray:
+        return f(c * np.cos(th), c * np.sin(th))
+
+    def dtheta(g: np.ndarray) -> np.ndarray:
+        return np.real(np.fft.ifft(1j * k * np.fft.fft(g, axis=0), axis=0))
+
+    def kg_integral(c: float, eps: float) -> float:
+        g = curve(c)
+        gp = dtheta(g)
+        N = np.cross((curve(c + eps) - curve(c - eps)) / (2 * eps), gp)
+        N /= np.linalg.norm(N, axis=1)[:, None]
+        t = gp / np.linalg.norm(gp, axis=1)[:, None]
+        return float((dtheta(t) * np.cross(N, t)).sum(1).mean() * 2 * np.pi)
+
+    eps = 1e-3 * (b - a)
+    ga, gb = curve(a), curve(b)
+    if not (np.isfinite(ga).all() and np.isfinite(gb).all()):
+        raise ValueError("a measurement circle leaves the triangulated vertices")
+    La = float(np.linalg.norm(np.roll(ga, -1, 0) - ga, axis=1).sum())
+    Lb = float(np.linalg.norm(np.roll(gb, -1, 0) - gb, axis=1).sum())
+    d = float(np.mean([np.linalg.norm(ga - p, axis=1).min() for p in gb]))
+    ka, kb = kg_integral(a, eps), kg_integral(b, eps)
+    return {"K_integral_polyhedral": float((2 * np.pi - sumang[inside]).sum()),
+            "kg_integral": [ka, kb], "deficit_kg": [2 * np.pi - ka, 2 * np.pi - kb],
+            "K_integral_gauss_bonnet": ka - kb,
+            "lengths": [La, Lb], "distance": d, "deficit_length": 2 * np.pi - (Lb - La) / d,
+            "vertices": int(inside.sum()), "samples": samples}

@@ -484,21 +484,51 @@ def measurement_annulus(sc: Scene) -> tuple[float, float]:
 
 def _cone_diagnostics(sc: Scene, cone, ref_xy: np.ndarray, def_xyz: np.ndarray, flat: bool) -> dict:
     """The computed sheet against the closed-form cone (rank 0): half-angle fitted in the measurement
-    annulus (a cone), or the fold spectrum on its middle circle (an excess-angle cone)."""
-    from nemablend.forms.defects import fit_cone, fold_spectrum
+    annulus (a cone), or the fold spectrum on its middle circle (an excess-angle cone), and for every
+    state the curvature bookkeeping of the annulus (``gauss_bonnet``: ``∫K dA`` ≈ 0 and the deficit
+    ``2π − ∮k_g`` from the geodesic curvature and from the circles' lengths, against the predicted
+    ``2π(1 − c_θθ)``; :func:`nemablend.forms.defects.gauss_bonnet_measure`)."""
+    from nemablend.forms.defects import fit_cone, fold_spectrum, gauss_bonnet_measure
 
     pred = cone.summary()
     a, b = measurement_annulus(sc)
     r = np.hypot(ref_xy[:, 0], ref_xy[:, 1])
     sel = (r > a) & (r < b)
     out: dict = {"prediction": pred, "annulus": [a, b], "points": int(sel.sum())}
-    if flat or sel.sum() < 12:
+    # the lower bound h f1min × area of the energy (f1 >= f1min pointwise), on the meshed (polygonal)
+    # reference domain: its boundary vertices lie on the circles, the area is that of the polygons
+    d, m = sc.domain, sc.director
+    inner = max(d.inner_radius if d.kind == "annulus" else 0.0, m.core_radius if m.core == "hole" else 0.0)
+    area = 0.0
+    for c, sign in ((d.radius, 1.0), (inner, -1.0)):
+        ring = ref_xy[np.abs(r - c) < 1e-6 * d.radius] if c > 0 else ref_xy[:0]
+        if len(ring) >= 3:
+            ring = ring[np.argsort(np.arctan2(ring[:, 1], ring[:, 0]))]
+            area += sign * 0.5 * abs(float(np.dot(ring[:, 0], np.roll(ring[:, 1], -1)) - np.dot(ring[:, 1], np.roll(ring[:, 0], -1))))
+    if d.kind in ("disk", "annulus") and area > 0:
+        from nemablend.forms.energies import min_stretching_density
+
+        f1min = float(min_stretching_density(sc.s0, float(sc.s), cone.model))
+        out["energy_bound"] = {"area": area, "f1min": f1min, "stretching_min": sc.h * f1min * area,
+                               "area_exact_circles": math.pi * (d.radius ** 2 - inner ** 2)}
+    if sel.sum() < 12:
+        return out
+    try:
+        gb = gauss_bonnet_measure(ref_xy, def_xyz, a, b)
+        gb["deficit_predicted"] = pred["deficit"]
+        gb["deficit_length_error"] = gb["deficit_length"] - pred["deficit"]
+        out["gauss_bonnet"] = gb
+    except ValueError as err:  # a circle outside the vertices' hull (a domain that is not a disk)
+        out["gauss_bonnet"] = {"error": str(err)}
+    if flat:
         return out
     fit = fit_cone(def_xyz[sel])
     out["half_angle_deg"] = float(np.degrees(fit["half_angle"]))
     out["fit_rms"] = float(fit["rms"])
     if pred["kind"] == "cone":
         out["half_angle_error_deg"] = out["half_angle_deg"] - pred["half_angle_deg"]
+        if "deficit_length" in out["gauss_bonnet"]:  # the same cone measured by its angle
+            out["gauss_bonnet"]["deficit_of_fitted_angle"] = float(2 * np.pi * (1 - np.sin(fit["half_angle"])))
     else:  # excess angle: the folds around the middle circle, height along the fitted axis
         ring = sel & (np.abs(r - 0.5 * (a + b)) < 0.25 * (b - a))
         th = np.arctan2(ref_xy[ring, 1], ref_xy[ring, 0])
