@@ -59,3 +59,43 @@ def test_cone_demo_serial_and_two_ranks(tmp_path):
         assert s["reference"]["prediction"]["half_angle_deg"] == pytest.approx(54.7356103172, abs=1e-9)
         assert {"midsurface", "fields", "png"} <= set(s["files"])
     assert abs(runs[0]["energy"]["total"] / runs[1]["energy"]["total"] - 1) < 1e-8
+
+
+ALPHA_FLAT = 42.10103037316514  # arctan(λ1), s0 = 1/2, s = 0 (forms.defects.alpha_flat_deg; checked below)
+SPIRAL = ["domain.size=0.2", "continuation.step=0.5", "solver.verbose=false", "output.fields=false",
+          "output.png=false", "model=2d-blended-free"]
+
+
+def test_spiral_flat_at_alpha_flat_is_the_stretching_minimum():
+    """At tan α = λ1 the optimal metric is flat: the planar log-spiral map has f1 = f1min everywhere
+    and no bending, the global minimum for every h (f3 >= 0). The run must end flat (its own
+    detection), certified stable (no negative eigenvalue), with the energy h f1min × (meshed area)
+    up to the discretisation: the map is not in the P2 space (measured at size 0.2:
+    E/(h f1min A) − 1 = 3.9e-6, of which 1.5e-6 is the C0 interior penalty); 2e-5 is 5× that and half
+    the excess of the shallow buckled state the paper's model reached on this mesh (3.8e-5)."""
+    from nemablend.forms.defects import alpha_flat_deg
+    from nemablend.solver.run import solve
+
+    assert alpha_flat_deg(0.5, 0.0) == pytest.approx(ALPHA_FLAT, abs=1e-12)
+    s = solve(scn.load("spiral", SPIRAL + [f"director.alpha_deg={ALPHA_FLAT!r}"])).summary
+    assert s["converged"] and s["flat"] is True, (s["failure"], s["midsurface"])
+    assert s["stable"] is True and s["negative_eigenvalues"] == 0
+    ref = s["reference"]
+    assert ref["prediction"]["kind"] == "flat"
+    bound = ref["energy_bound"]["stretching_min"]
+    assert 0 <= s["energy"]["total"] / bound - 1 < 2e-5, s["energy"]
+    assert abs(ref["gauss_bonnet"]["deficit_length"]) < 2e-3  # flat: every circle has length 2π × radius
+
+
+def test_spiral_30_half_angle_is_the_metric_prediction():
+    """α = 30° (well below α_flat): a cone with sin β = c_θθ = λ1² cos²α + λ1⁻² sin²α (66.716°), fitted
+    on 0.35 < r < 0.7 as for the cone scene, same tolerance 0.25°; the deficit from the circles'
+    lengths within 3 % of 2π(1 − c_θθ) (0.25° of β is 2.1 % of Δ here)."""
+    from nemablend.solver.run import solve
+
+    s = solve(scn.load("spiral", SPIRAL + ["director.alpha_deg=30"])).summary
+    assert s["converged"] and s["stable"] is True and s["flat"] is False, (s["failure"], s["stable"])
+    ref = s["reference"]
+    assert ref["prediction"]["half_angle_deg"] == pytest.approx(66.71627, abs=1e-4)
+    assert abs(ref["half_angle_error_deg"]) < 0.25, ref["half_angle_deg"]
+    assert ref["gauss_bonnet"]["deficit_length"] == pytest.approx(ref["prediction"]["deficit"], rel=0.03)
