@@ -34,14 +34,15 @@ def test_cone_half_angle_is_the_metric_prediction(model):
     # none, and every circle's 2π − ∮k_g (and the circles' lengths) give the deficit 2π(1 − sin β).
     gb, delta = ref["gauss_bonnet"], ref["prediction"]["deficit"]
     assert delta == pytest.approx(2 * math.pi * (1 - math.sqrt(2 / 3)), rel=1e-12)
-    # measured at size 0.2: polyhedral -0.0016, Gauss-Bonnet of the two circles +0.0028 (0.14 % and
-    # 0.24 % of Δ); 2 % of Δ bounds the interpolation error of the vertex surface (the piecewise
+    # measured at size 0.2: polyhedral -0.0016 / +0.0024, Gauss-Bonnet of the two circles +0.0028 /
+    # +0.0094 (paper's / free-thickness model: at most 0.8 % of Δ); 2 % of Δ bounds the interpolation error of the vertex surface (the piecewise
     # linear instead of the C¹ interpolant gives -0.016): a spread-out curvature (not a cone) fails it
     assert abs(gb["K_integral_polyhedral"]) < 0.02 * delta and abs(gb["K_integral_gauss_bonnet"]) < 0.02 * delta, gb
     # the half-angle tolerance 0.25° is 2π cos β · 0.25° = 1.4 % of Δ; plus the interpolation: 2 %
+    # (measured: +0.4 % / +0.6 % from the lengths, at most +1.1 % from ∮k_g)
     for deficit in [gb["deficit_length"], *gb["deficit_kg"]]:
         assert deficit == pytest.approx(delta, rel=0.02), gb
-    # the circles' lengths and the fitted angle measure the same computed cone (measured: 2e-4 apart)
+    # the circles' lengths and the fitted angle measure the same computed cone (measured: 2e-4, 3e-5 apart)
     assert abs(gb["deficit_length"] - gb["deficit_of_fitted_angle"]) < 2e-3, gb
     # the stretching is bounded below by h f1min × (meshed area), f1 >= f1min pointwise
     assert s["energy"]["stretching"] >= ref["energy_bound"]["stretching_min"] * (1 - 1e-9)
