@@ -10,6 +10,8 @@ the two 2D models must agree since a uniform dilation changes no angle (a disagr
 """
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from nemablend.solver import scene as scn
@@ -28,6 +30,22 @@ def test_cone_half_angle_is_the_metric_prediction(model):
     assert ref["prediction"]["half_angle_deg"] == pytest.approx(54.7356103172, abs=1e-9)
     assert ref["annulus"] == pytest.approx([0.35, 0.7])
     assert abs(ref["half_angle_error_deg"]) < 0.25, ref["half_angle_deg"]
+    # Gauss-Bonnet on the same run: the ideal cone's curvature is all at the tip, so the annulus carries
+    # none, and every circle's 2π − ∮k_g (and the circles' lengths) give the deficit 2π(1 − sin β).
+    gb, delta = ref["gauss_bonnet"], ref["prediction"]["deficit"]
+    assert delta == pytest.approx(2 * math.pi * (1 - math.sqrt(2 / 3)), rel=1e-12)
+    # measured at size 0.2: polyhedral -0.0016 / +0.0024, Gauss-Bonnet of the two circles +0.0028 /
+    # +0.0094 (paper's / free-thickness model: at most 0.8 % of Δ); 2 % of Δ bounds the interpolation error of the vertex surface (the piecewise
+    # linear instead of the C¹ interpolant gives -0.016): a spread-out curvature (not a cone) fails it
+    assert abs(gb["K_integral_polyhedral"]) < 0.02 * delta and abs(gb["K_integral_gauss_bonnet"]) < 0.02 * delta, gb
+    # the half-angle tolerance 0.25° is 2π cos β · 0.25° = 1.4 % of Δ; plus the interpolation: 2 %
+    # (measured: +0.4 % / +0.6 % from the lengths, at most +1.1 % from ∮k_g)
+    for deficit in [gb["deficit_length"], *gb["deficit_kg"]]:
+        assert deficit == pytest.approx(delta, rel=0.02), gb
+    # the circles' lengths and the fitted angle measure the same computed cone (measured: 2e-4, 3e-5 apart)
+    assert abs(gb["deficit_length"] - gb["deficit_of_fitted_angle"]) < 2e-3, gb
+    # the stretching is bounded below by h f1min × (meshed area), f1 >= f1min pointwise
+    assert s["energy"]["stretching"] >= ref["energy_bound"]["stretching_min"] * (1 - 1e-9)
 
 
 def test_cone_demo_serial_and_two_ranks(tmp_path):
@@ -42,3 +60,43 @@ def test_cone_demo_serial_and_two_ranks(tmp_path):
         assert s["reference"]["prediction"]["half_angle_deg"] == pytest.approx(54.7356103172, abs=1e-9)
         assert {"midsurface", "fields", "png"} <= set(s["files"])
     assert abs(runs[0]["energy"]["total"] / runs[1]["energy"]["total"] - 1) < 1e-8
+
+
+ALPHA_FLAT = 42.10103037316514  # arctan(λ1), s0 = 1/2, s = 0 (forms.defects.alpha_flat_deg; checked below)
+SPIRAL = ["domain.size=0.2", "continuation.step=0.5", "solver.verbose=false", "output.fields=false",
+          "output.png=false", "model=2d-blended-free"]
+
+
+def test_spiral_flat_at_alpha_flat_is_the_stretching_minimum():
+    """At tan α = λ1 the optimal metric is flat: the planar log-spiral map has f1 = f1min everywhere
+    and no bending, the global minimum for every h (f3 >= 0). The run must end flat (its own
+    detection), certified stable (no negative eigenvalue), with the energy h f1min × (meshed area)
+    up to the discretisation: the map is not in the P2 space (measured at size 0.2:
+    E/(h f1min A) − 1 = 3.9e-6, of which 1.5e-6 is the C0 interior penalty); 2e-5 is 5× that and half
+    the excess of the shallow buckled state the paper's model reached on this mesh (3.8e-5)."""
+    from nemablend.forms.defects import alpha_flat_deg
+    from nemablend.solver.run import solve
+
+    assert alpha_flat_deg(0.5, 0.0) == pytest.approx(ALPHA_FLAT, abs=1e-12)
+    s = solve(scn.load("spiral", SPIRAL + [f"director.alpha_deg={ALPHA_FLAT!r}"])).summary
+    assert s["converged"] and s["flat"] is True, (s["failure"], s["midsurface"])
+    assert s["stable"] is True and s["negative_eigenvalues"] == 0
+    ref = s["reference"]
+    assert ref["prediction"]["kind"] == "flat"
+    bound = ref["energy_bound"]["stretching_min"]
+    assert 0 <= s["energy"]["total"] / bound - 1 < 2e-5, s["energy"]
+    assert abs(ref["gauss_bonnet"]["deficit_length"]) < 2e-3  # flat: every circle has length 2π × radius
+
+
+def test_spiral_30_half_angle_is_the_metric_prediction():
+    """α = 30° (well below α_flat): a cone with sin β = c_θθ = λ1² cos²α + λ1⁻² sin²α (66.716°), fitted
+    on 0.35 < r < 0.7 as for the cone scene, same tolerance 0.25°; the deficit from the circles'
+    lengths within 3 % of 2π(1 − c_θθ) (0.25° of β is 2.1 % of Δ here)."""
+    from nemablend.solver.run import solve
+
+    s = solve(scn.load("spiral", SPIRAL + ["director.alpha_deg=30"])).summary
+    assert s["converged"] and s["stable"] is True and s["flat"] is False, (s["failure"], s["stable"])
+    ref = s["reference"]
+    assert ref["prediction"]["half_angle_deg"] == pytest.approx(66.71627, abs=1e-4)
+    assert abs(ref["half_angle_error_deg"]) < 0.25, ref["half_angle_deg"]
+    assert ref["gauss_bonnet"]["deficit_length"] == pytest.approx(ref["prediction"]["deficit"], rel=0.03)
