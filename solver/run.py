@@ -669,6 +669,8 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
         ref_xy, def_xyz = output.gather_rows(ref_xy, comm), output.gather_rows(def_xyz, comm)
         converged = rec["failure"] is None
         shape = _shape(sc, ref_xy, def_xyz, comm, ribbon if converged else None)
+        if converged and "gauss_bonnet" in shape.get("cone", {}):
+            shape["cone"]["gauss_bonnet"]["K_dA_assembled"] = _annulus_K_integral(sc, P)
         reference = None
         extra: dict = {}
         if P.constrained:
@@ -723,6 +725,27 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
         output.write_summary(outdir, summary, comm=comm)
     P.destroy()
     return Result(summary, outdir)
+
+
+def _annulus_K_integral(sc: Scene, P) -> float:
+    """``∫ K dA`` of the computed surface over the measurement annulus, assembled from the sheet's own
+    curvature (K √det C over a < r < b of the reference; the vertex-based estimates of
+    ``forms.defects.gauss_bonnet_measure`` are independent of it). The indicator is integrated by the
+    quadrature rule (an O(size) error at the two circles, where K ≈ 0 on a cone)."""
+    import ufl
+
+    from nemablend import compat
+    from nemablend.solver.sheet2d import field_expressions
+
+    a, b = measurement_annulus(sc)
+    cx, cy = sc.director.center
+    r = ufl.sqrt((P.x[0] - cx) ** 2 + (P.x[1] - cy) ** 2)
+    inside = ufl.conditional(ufl.And(ufl.gt(r, a), ufl.lt(r, b)), 1.0, 0.0)
+    G = ufl.grad(P.y)
+    K = field_expressions(P)["K"]
+    from nemablend.solver.mpiutils import assemble_scalar
+
+    return float(assemble_scalar(compat.form(inside * K * ufl.sqrt(ufl.det(G.T * G)) * P.dx), P.comm))
 
 
 def _plot_triangles(tri, ref_xy: np.ndarray | None, comm) -> np.ndarray | None:
