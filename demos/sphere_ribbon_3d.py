@@ -92,4 +92,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from nemablend.solver.mpiutils import run_main
+
+    sys.exit(run_main(main))  # an error on any rank ends every rank with one line

@@ -172,4 +172,6 @@ def flat_window(h: float, flat: float, a: float = 0.05, b: float = 1.0) -> dict:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from nemablend.solver.mpiutils import run_main
+
+    sys.exit(run_main(main))  # an error on any rank ends every rank with one line

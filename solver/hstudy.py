@@ -50,12 +50,16 @@ class SceneStudy:
         models: scene models to compare (the first ``3d`` is the reference of the gaps).
         levels: in-plane size factors (1: the base size; < 1 refines).
         continuation_step: the continuation step of every point (None: the scene's).
+        size3d, size2d: base in-plane size of the 3D / 2D points (None: the scene's ``domain.size``,
+            else its length-scale rule at each h).
     """
 
     hs: Sequence[float] = (0.1, 0.07, 0.05, 0.035)
     models: Sequence[str] = MODELS
     levels: Sequence[float] = (1.0, 0.5)
     continuation_step: float | None = None
+    size3d: float | None = None
+    size2d: float | None = None
 
     def validate(self) -> None:
         from nemablend.solver.scene import MODELS as SCENE_MODELS
@@ -68,14 +72,20 @@ class SceneStudy:
                             f"{', '.join(m for m in SCENE_MODELS if m != '3d-area')}")
         if not self.levels or any(not (0 < f <= 4) for f in self.levels):
             raise UserError(f"study key 'levels' = {list(self.levels)}: size factors in (0, 4]")
+        for k in ("size3d", "size2d", "continuation_step"):
+            v = getattr(self, k)
+            if v is not None and not (isinstance(v, (int, float)) and 0 < v <= 1):
+                raise UserError(f"study key '{k}' = {v!r}: a number in (0, 1], or unset")
 
 
 def point_key(model: str, h: float, level: float) -> str:
     return f"{model}_h{h:g}_r{level:g}"
 
 
-def point_scene(base: Scene, model: str, h: float, level: float, step: float | None = None) -> Scene:
-    """The scene of one point: ``base`` with the model, h and in-plane size set (no fields, no PNG)."""
+def point_scene(base: Scene, model: str, h: float, level: float, step: float | None = None,
+                size0: float | None = None) -> Scene:
+    """The scene of one point: ``base`` with the model, h and in-plane size ``level × size0`` set (no
+    fields, no PNG); ``size0`` None: the scene's ``domain.size``, else its rule at h."""
     from nemablend.solver import run
 
     sc = dataclasses.replace(base, model=model, h=h, name=f"{base.name}-{point_key(model, h, level)}",
@@ -84,7 +94,7 @@ def point_scene(base: Scene, model: str, h: float, level: float, step: float | N
                              solver=dataclasses.replace(base.solver, verbose=False),
                              continuation=dataclasses.replace(base.continuation,
                                                               step=step or base.continuation.step))
-    size0 = base.domain.size or run.default_size(dataclasses.replace(sc, domain=dataclasses.replace(sc.domain, size=None)))
+    size0 = size0 or base.domain.size or run.default_size(dataclasses.replace(sc, domain=dataclasses.replace(sc.domain, size=None)))
     sc.domain.size = level * size0
     return validate(sc)
 
@@ -95,7 +105,8 @@ def plan(base: Scene, cfg: SceneStudy) -> dict[str, Scene]:
     for h in sorted(cfg.hs, reverse=True):
         for level in sorted(cfg.levels, reverse=True):
             for m in cfg.models:
-                pts[point_key(m, h, level)] = point_scene(base, m, h, level, cfg.continuation_step)
+                size0 = cfg.size3d if m.startswith("3d") else cfg.size2d
+                pts[point_key(m, h, level)] = point_scene(base, m, h, level, cfg.continuation_step, size0)
     return pts
 
 
@@ -281,6 +292,9 @@ def config_from_args(a) -> SceneStudy:
         kw["levels"] = tuple(a.levels)
     if getattr(a, "continuation_step", None):
         kw["continuation_step"] = a.continuation_step
+    for k, arg in (("size3d", "size"), ("size2d", "size2d")):  # the ribbon study's flags, same meaning
+        if getattr(a, arg, None) is not None:
+            kw[k] = getattr(a, arg)
     return SceneStudy(**kw)
 
 

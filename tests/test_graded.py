@@ -99,13 +99,13 @@ def test_2d_models_on_the_graded_strip():
     c3_free - c3_relaxed cancels most of the discretisation error; what remains is the O(h^2) term of
     c3(h) (measured by the h-study: 7 % at h = 0.1, 2.5 % at h = 0.07, docs/validation.md): tolerance 5 %.
     The relaxed model's c3 is a discretisation error (C0-IP, O(size^2): 2.3e-3 at size 0.1 and
-    6.0e-4 at 0.05, h = 0.1): below 10 % of the free model's F3."""
+    6.0e-4 at 0.05 at h = 0.1; 2.6e-3 at size 0.1, h = 0.05): below 15 % of the free model's F3."""
     pred = STRIPS["across"].predictions()["c3_per_area"]
     c_free, _ = _c3("graded-strip", model="2d-blended-free", h=0.05, size=0.1)
     c_rel, _ = _c3("graded-strip", model="2d-blended-free-relaxed", h=0.05, size=0.1)
     scale = pred["2d-blended-free"]
     assert abs((c_free - c_rel) - scale) < 0.05 * scale, (c_free, c_rel)
-    assert abs(c_rel - pred["2d-blended-free-relaxed"]) < 0.1 * scale, c_rel
+    assert abs(c_rel - pred["2d-blended-free-relaxed"]) < 0.15 * scale, c_rel
 
 
 def test_3d_slab_follows_the_relaxed_model():
@@ -157,3 +157,24 @@ def test_scene_study_reuses_and_refuses(tmp_path):
     p = subprocess.run(cmd + ["--set", "s0=-0.4"], capture_output=True, text=True, cwd=ROOT, env=clean_env(),
                        timeout=600)
     assert p.returncode == 2 and "computed with other settings" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_graded_strip_demo(tmp_path):
+    """The demo's smoke run (h = 0.1, one coarse level, the three models) serially and on 2 ranks: every
+    point converged, the outputs written, the same energies on 1 and 2 ranks (1e-8 relative, the Newton
+    tolerance), and the 3D c3 on the relaxed side (|c3| < c3_free / 2 even on this coarse 3D mesh)."""
+    from helpers import run_script
+
+    E = {}
+    for nprocs in (1, 2):
+        out = tmp_path / f"np{nprocs}"
+        run_script("demos/graded_strip_study.py", ["--quick", "--scenes", "graded-strip", "--out", str(out)],
+                   nprocs=nprocs, timeout=900)
+        res = json.loads((out / "graded-strip" / "results.json").read_text())
+        assert all(p["converged"] for p in res["points"]) and len(res["points"]) == 3
+        assert (out / "graded-strip" / "c3.png").is_file() and (out / "graded-strip" / "tables.md").is_file()
+        c3 = {p["model"]: p["c3"] for p in res["points"]}
+        assert abs(c3["3d"]) < 0.5 * res["predictions"]["2d-blended-free"], c3
+        E[nprocs] = {p["model"]: p["E"] for p in res["points"]}
+    for m, e in E[1].items():
+        assert E[2][m] == pytest.approx(e, rel=1e-8), m
