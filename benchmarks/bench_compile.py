@@ -249,16 +249,13 @@ def bench_exprs(a) -> None:
 def _bench_scalars(P, f) -> dict:
     """egregium_norms' integrals (two masks: all, y < 0.9): one form each vs one stacked rank-1 form.
 
-    The stacked form is ``sum_i g_i v_i dx`` with v in DG0^n: its assembled vector holds the cell
-    integrals of every g_i, summed per component (same quadrature, so equal to round-off)."""
-    import dolfinx.fem
-    import dolfinx.fem.petsc
+    The stacked form is ``mpiutils.assemble_scalars`` (the one egregium_norms uses)."""
     import numpy as np
     import ufl
 
     from nemablend import compat
     from nemablend.solver.jitstats import JitStats
-    from nemablend.solver.mpiutils import assemble_scalar
+    from nemablend.solver.mpiutils import assemble_scalar, assemble_scalars
 
     d = f["K"] - f["K_egregium"]
     gs = []
@@ -267,12 +264,7 @@ def _bench_scalars(P, f) -> dict:
     with JitStats() as js_a:
         sep = [assemble_scalar(compat.form(g * P.dx), P.comm) for g in gs]
     with JitStats() as js_b:
-        V = compat.function_space(P.msh, "DG", 0, (len(gs),))
-        v = ufl.TestFunction(V)
-        b = dolfinx.fem.petsc.assemble_vector(compat.form(sum(g * v[i] for i, g in enumerate(gs)) * P.dx))
-        nloc = V.dofmap.index_map.size_local
-        arr = b.array[: nloc * len(gs)].reshape(-1, len(gs)).sum(axis=0)
-        stacked = P.comm.allreduce(arr)
+        stacked = np.array(assemble_scalars(P.msh, gs, P.dx, P.comm))
     dev = float(np.max(np.abs(np.array(sep) - stacked) / np.maximum(np.abs(sep), 1e-300)))
     out = {}
     for tag, js in (("separate", js_a), ("stacked", js_b)):

@@ -50,6 +50,28 @@ from nemablend.solver.errors import (  # noqa: F401 - re-exported: the lead's mo
 )
 
 
+def assemble_scalars(msh, integrands, dx, comm: MPI.Comm | None = None):
+    """``[∫ g dx for g in integrands]`` from one compiled form (one kernel instead of one per integral).
+
+    The form is ``Σ_i g_i v_i dx`` with v in DG0^n: its assembled vector holds each cell's integral of
+    every g_i; summing per component over the owned cells and the ranks gives the integrals, with the
+    same quadrature as separate scalar forms (equal to round-off)."""
+    import dolfinx.fem.petsc
+    import ufl
+
+    from nemablend import compat
+
+    comm = comm or msh.comm
+    n = len(integrands)
+    V = compat.function_space(msh, "DG", 0, (n,))
+    v = ufl.TestFunction(V)
+    b = dolfinx.fem.petsc.assemble_vector(compat.form(sum(g * v[i] for i, g in enumerate(integrands)) * dx))
+    nloc = V.dofmap.index_map.size_local
+    local = b.array[: nloc * n].reshape(-1, n).sum(axis=0)
+    b.destroy()
+    return [float(x) for x in comm.allreduce(local, op=MPI.SUM)]
+
+
 def assemble_scalar(form, comm: MPI.Comm | None = None) -> float:
     """Assemble a compiled scalar form and sum the rank-local contributions over ``comm``.
 

@@ -690,9 +690,8 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
                                     "total_rel": en["total"] / E_ref["total"] - 1}}
             if P.bending:
                 msc = ribbon.dilation ** 2  # free-thickness: C_free = rho^(1/6) C0
-                extra["theorema_egregium"] = {"all": egregium_norms(P, ribbon.lambda1, metric_scale=msc),
-                                              "y<0.9": egregium_norms(P, ribbon.lambda1, exclude_top=0.1,
-                                                                      metric_scale=msc)}
+                eg = egregium_norms(P, ribbon.lambda1, exclude_top=(0.0, 0.1), metric_scale=msc)
+                extra["theorema_egregium"] = {"all": eg[0.0], "y<0.9": eg[0.1]}
         if outdir is not None:
             output.write_midsurface_csv(outdir, ref_xy, def_xyz, comm=comm, gathered=True)
             files["midsurface"] = "midsurface.csv"

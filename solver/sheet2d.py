@@ -94,7 +94,7 @@ from petsc4py import PETSc
 from nemablend.forms import energies
 from nemablend.forms import sheet as kin
 from nemablend import compat
-from nemablend.solver.mpiutils import allmax, assemble_scalar, print0
+from nemablend.solver.mpiutils import allmax, assemble_scalar, assemble_scalars, print0
 from nemablend.solver.newton import InertiaNewton, NewtonError, NewtonOptions, NewtonResult
 
 #: model names of the CLI/demo → (energies model, constrained?, bending?)
@@ -654,23 +654,28 @@ def field_expressions(P: Sheet2D, lambda1: float | None = None, metric_scale: fl
     return out
 
 
-def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float = 0.0, metric_scale: float = 1.0) -> dict:
-    """``||K_h - K_eg||_L2 / ||K_eg||_L2`` and the max of |K_h − K_eg| at DG0 points (cell midpoints),
-    optionally over ``y < 1 - exclude_top`` only (the director is singular at the top edge)."""
+def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float | Sequence[float] = 0.0,
+                   metric_scale: float = 1.0) -> dict:
+    """``||K_h - K_eg||_L2 / ||K_eg||_L2``, the max of |K_h − K_eg| at DG0 points (cell midpoints) and the
+    means of both K, over ``y < 1 - exclude_top`` (the director is singular at the top edge).
+
+    ``exclude_top`` a sequence: one dict per value, keyed by it, all integrals from one compiled form
+    (:func:`mpiutils.assemble_scalars`; separate forms compiled ten kernels for the ribbon's two masks)."""
+    tops = [exclude_top] if np.isscalar(exclude_top) else list(exclude_top)
     f = field_expressions(P, lambda1, metric_scale)
-    chi = ufl.conditional(ufl.lt(P.x[1], 1.0 - exclude_top), 1.0, 0.0) if exclude_top > 0 else 1.0
     d = f["K"] - f["K_egregium"]
-    dx = P.dx
-    num = assemble_scalar(compat.form(chi * d * d * dx), P.comm)
-    den = assemble_scalar(compat.form(chi * f["K_egregium"] ** 2 * dx), P.comm)
+    chis = [ufl.conditional(ufl.lt(P.x[1], 1.0 - t), 1.0, 0.0) if t > 0 else 1.0 + 0 * P.x[0] for t in tops]
+    gs = [g for chi in chis for g in (chi * d * d, chi * f["K_egregium"] ** 2, chi * f["K_egregium"], chi * f["K"], chi)]
+    vals = np.array(assemble_scalars(P.msh, gs, P.dx, P.comm)).reshape(len(tops), 5)
     V0 = compat.function_space(P.msh, "DG", 0)
     w = dolfinx.fem.Function(V0)
-    compat.interpolate(w, chi * d)
-    return {"l2_relative": float(np.sqrt(num / den)), "max_cell_midpoint": allmax(float(np.abs(w.x.array).max(initial=0.0)), P.comm),
-            "K_egregium_mean": float(assemble_scalar(compat.form(chi * f["K_egregium"] * dx), P.comm) /
-                                     assemble_scalar(compat.form(chi * dx(domain=P.msh)), P.comm)),
-            "K_h_mean": float(assemble_scalar(compat.form(chi * f["K"] * dx), P.comm) /
-                              assemble_scalar(compat.form(chi * dx(domain=P.msh)), P.comm))}
+    out = {}
+    for t, chi, (num, den, keg, kh, area) in zip(tops, chis, vals, strict=True):
+        compat.interpolate(w, chi * d)
+        out[t] = {"l2_relative": float(np.sqrt(num / den)),
+                  "max_cell_midpoint": allmax(float(np.abs(w.x.array).max(initial=0.0)), P.comm),
+                  "K_egregium_mean": float(keg / area), "K_h_mean": float(kh / area)}
+    return out[exclude_top] if np.isscalar(exclude_top) else out
 
 
 def flat_subspace_bc(P: "Sheet2D"):
