@@ -3,6 +3,7 @@
     nemablend doctor                         versions of the stack, MUMPS, MPI ranks; non-zero exit if broken
     nemablend scenes                         the built-in scenes (--show NAME, --keys)
     nemablend solve NAME_OR_FILE [--set k=v] one solve of a scene (docs/scenes.md, docs/outputs.md)
+    nemablend solve NAME_OR_FILE --resume DIR  continue an interrupted solve from DIR's last good state
     nemablend study thickness [ARGS]         the h-study (3D slab vs the 2D models)
 
 e.g. ``mpirun -n 2 nemablend solve ribbon --set model=2d-blended-free --set h=0.005 --out results/r2d``.
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import platform
 import sys
 
@@ -83,8 +85,11 @@ def doctor(argv: list[str] | None = None) -> int:
     return 0 if not problems else 1
 
 
-#: exit codes of ``nemablend solve`` (docs/scenes.md)
+#: exit codes of ``nemablend solve`` (docs/scenes.md); 130 / 143 after SIGINT / SIGTERM (solver/errors.py)
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_UNSTABLE = 0, 1, 2, 3
+#: exit code when stdout was closed early (``nemablend scenes --keys | head``): 128 + SIGPIPE, the status
+#: a shell reports for a writer its reader left
+EXIT_PIPE = 141
 
 
 def scenes(argv: list[str]) -> int:
@@ -123,6 +128,9 @@ def solve_parser() -> argparse.ArgumentParser:
     ap.add_argument("--overwrite", action="store_true",
                     help="the output folder may hold a previous run: remove that run's files first "
                          "(without it such a folder is refused, before anything is computed)")
+    ap.add_argument("--resume", metavar="DIR", default=None,
+                    help="continue the interrupted continuation whose last good state is in DIR (the same "
+                         "scene and --set options; refused if they differ); the results go to DIR")
     ap.add_argument("--debug", action="store_true", help="show the traceback of an error")
     return ap
 
@@ -134,15 +142,21 @@ def solve(argv: list[str]) -> int:
     from nemablend.solver import scene as scn
     from nemablend.solver.mpiutils import print0, set_quiet
 
+    from nemablend.solver.errors import UserError
+
     a = solve_parser().parse_args(argv)
+    if a.resume is not None and a.overwrite:
+        raise UserError("--resume keeps the folder's files and --overwrite removes them: give one of them")
+    if a.resume is not None and a.out is not None and os.path.abspath(a.out) != os.path.abspath(a.resume):
+        raise UserError(f"--resume {a.resume} writes into {a.resume}; --out {a.out} names another folder: drop --out")
     sc = scn.load(a.scene, a.overrides)
     if a.quiet or a.json:
         set_quiet(True)
         sc.solver.verbose = False
-    out = a.out or f"results/{sc.name}"
+    out = a.resume or a.out or f"results/{sc.name}"
     from nemablend.solver.run import solve as run
 
-    res = run(sc, out, existing="clean" if a.overwrite else "refuse")
+    res = run(sc, out, existing="clean" if a.overwrite else "refuse", resume=a.resume is not None)
     s = res.summary
     if a.json:
         from mpi4py import MPI
@@ -191,12 +205,28 @@ def _main(argv: list[str] | None = None) -> int:
     return EXIT_USAGE
 
 
+def _main_piped(argv: list[str] | None = None) -> int:
+    """:func:`_main`, quiet when stdout is a pipe whose reader has gone (``| head``): no traceback, no
+    error line, exit code :data:`EXIT_PIPE`."""
+    try:
+        code = _main(argv)
+        sys.stdout.flush()  # a pending write fails here, not in the interpreter's final flush
+        return code
+    except BrokenPipeError:
+        # the interpreter flushes stdout once more at exit: point it at /dev/null so that fails quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return EXIT_PIPE
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``nemablend`` console script: any error on any rank ends every rank with one
-    line and an exit code (1 failure, 2 bad input; ``--debug`` shows the traceback), never a hang."""
+    line and an exit code (1 failure, 2 bad input, 130/143 SIGINT/SIGTERM; ``--debug`` shows the
+    traceback), never a hang."""
     from nemablend.solver.mpiutils import run_main
 
-    return run_main(_main, argv)
+    return run_main(_main_piped, argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,7 +5,12 @@ from its current value to a target. Each step calls ``solve()`` (typically a New
 augmented-Lagrangian loop around it). A step that fails is undone — the state Functions are
 restored to the last converged values — and retried with half the step; fast steps grow the step.
 After every converged step ``on_success`` runs (use it to write the last good state to disk, so a
-continuation that finally fails leaves its last good state behind).
+continuation that finally fails leaves its last good state behind); ``on_step`` receives the step's
+record including the step size the next step will try (:attr:`Step.next_step`).
+
+Resuming: a continuation restarted from a saved state at the saved value, with ``step`` = the saved
+``next_step`` and the ``min_step`` / ``max_step`` of the first run, tries the same parameter values as
+the run that was interrupted (the step sizes depend only on the Newton iteration counts of the steps).
 """
 from __future__ import annotations
 
@@ -37,12 +42,17 @@ class Step:
     stable: bool | None
     negative_eigenvalues: int | None
     energy: float
+    #: the step size the next step tries (after this step's growth rule)
+    next_step: float | None = None
+    #: 1-based number of the step in the continuation (counting the steps of a resumed run's first part)
+    index: int = 0
 
 
 def continuation(solve: Callable[[], NewtonResult], param: dolfinx.fem.Constant, target: float, *,
                  state: Sequence[dolfinx.fem.Function], step: float, min_step: float | None = None,
                  max_step: float | None = None, grow: float = 1.5, shrink: float = 0.5,
                  fast_iterations: int = 8, on_success: Callable[[float, NewtonResult], None] | None = None,
+                 on_step: Callable[[Step], None] | None = None, first_index: int = 0,
                  label: str = "continuation", comm=None) -> list[Step]:
     """Drive ``param`` from its current value to ``target``, solving at each step.
 
@@ -57,6 +67,9 @@ def continuation(solve: Callable[[], NewtonResult], param: dolfinx.fem.Constant,
         grow, shrink: step factors after a fast / a failed step.
         fast_iterations: a step converging in at most this many iterations lets the step grow.
         on_success: called as ``on_success(value, result)`` after each converged step.
+        on_step: called with the :class:`Step` record after each converged step (after ``on_success``);
+            its ``next_step`` is the step size to resume with.
+        first_index: the number of steps done before (a resumed continuation counts on from it).
         label: printed in progress lines.
         comm: communicator for printing (default: the first state Function's).
 
@@ -77,7 +90,7 @@ def continuation(solve: Callable[[], NewtonResult], param: dolfinx.fem.Constant,
     saved = [f.x.array.copy() for f in state]
     current = start
     steps: list[Step] = []
-    k = 0
+    k = first_index
     while True:
         remaining = abs(target - current)
         if remaining <= 1e-14 * max(1.0, abs(target)) and steps:
@@ -103,12 +116,15 @@ def continuation(solve: Callable[[], NewtonResult], param: dolfinx.fem.Constant,
         dt = time.perf_counter() - t0
         current = trial
         saved = [f.x.array.copy() for f in state]
-        steps.append(Step(value=current, iterations=res.iterations, wall_time=dt, stable=res.stable,
-                          negative_eigenvalues=res.negative_eigenvalues, energy=res.energy))
+        if res.iterations <= fast_iterations:
+            step = min(step * grow, max_step)
+        rec = Step(value=current, iterations=res.iterations, wall_time=dt, stable=res.stable,
+                   negative_eigenvalues=res.negative_eigenvalues, energy=res.energy, next_step=step, index=k)
+        steps.append(rec)
         print0(f"[{label}] step {k}: value {current:.6g}  Newton its {res.iterations}  "
                f"E = {res.energy:.10e}  stable = {res.stable}  ({dt:.2f} s)", comm=comm)
         if on_success is not None:
             on_success(current, res)
-        if res.iterations <= fast_iterations:
-            step = min(step * grow, max_step)
+        if on_step is not None:
+            on_step(rec)
     return steps

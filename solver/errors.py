@@ -5,6 +5,9 @@
 - :class:`CollectiveError`: raised on *every* rank, with the same message, when any rank failed
   at a synchronisation point (:func:`nemablend.solver.mpiutils.collective`). It carries the rank
   where the failure happened and the exit code the run should end with.
+- :class:`Interrupted` (a ``KeyboardInterrupt``): SIGINT or SIGTERM during a solve (the handlers of
+  :func:`nemablend.solver.mpiutils.interrupt_signals`); exit code :data:`EXIT_INTERRUPT` (SIGINT)
+  or :data:`EXIT_TERMINATED` (SIGTERM), the shell's 128 + signal number.
 - Anything else is a bug or a numerical failure: exit code :data:`EXIT_ERROR`.
 """
 from __future__ import annotations
@@ -15,6 +18,10 @@ EXIT_ERROR = 1
 EXIT_USER = 2
 #: exit code after Ctrl-C (the shell convention 128 + SIGINT)
 EXIT_INTERRUPT = 130
+#: exit code after SIGTERM (128 + SIGTERM)
+EXIT_TERMINATED = 143
+#: signal numbers → names of the signals that end a solve gracefully (POSIX numbers; no ``signal`` import)
+SIGNAL_NAMES = {2: "SIGINT", 15: "SIGTERM"}
 
 
 class UserError(ValueError):
@@ -44,12 +51,40 @@ class CollectiveUserError(CollectiveError, UserError):
         super().__init__(message, rank, code)
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived (raised by the handler on the main thread, like Ctrl-C's KeyboardInterrupt).
+
+    A ``KeyboardInterrupt`` so that no ``except Exception`` swallows it and every ``except
+    KeyboardInterrupt`` treats SIGTERM like Ctrl-C.
+
+    Attributes:
+        signum: the signal number (2: SIGINT, 15: SIGTERM).
+        message: the one-line message (empty: "interrupted (SIGNAME)").
+    """
+
+    def __init__(self, signum: int = 2, message: str = "") -> None:
+        self.signum = int(signum)
+        self.message = message or f"interrupted ({self.signal_name})"
+        super().__init__(self.message)
+
+    @property
+    def signal_name(self) -> str:
+        return SIGNAL_NAMES.get(self.signum, f"signal {self.signum}")
+
+    @property
+    def code(self) -> int:
+        """128 + the signal number: 130 for SIGINT, 143 for SIGTERM."""
+        return 128 + self.signum
+
+
 def exit_code(exc: BaseException) -> int:
     """The exit code a run should end with after ``exc``."""
     if isinstance(exc, CollectiveError):
         return exc.code
     if isinstance(exc, UserError):
         return EXIT_USER
+    if isinstance(exc, Interrupted):
+        return exc.code
     if isinstance(exc, KeyboardInterrupt):
         return EXIT_INTERRUPT
     if isinstance(exc, SystemExit):
@@ -67,8 +102,10 @@ def one_line(exc: BaseException) -> str:
     """
     if isinstance(exc, SystemExit):
         text = exc.code if isinstance(exc.code, str) else ""
+    elif isinstance(exc, Interrupted):
+        text = exc.message
     elif isinstance(exc, KeyboardInterrupt):
-        text = "interrupted"
+        text = "interrupted (SIGINT)"
     elif isinstance(exc, UserError):
         text = str(exc)
     else:

@@ -22,6 +22,16 @@ rank is not an error). The exchange is a non-blocking ``Iallgather`` on the comm
 point uses the same exchange, so a failure reported at one of them matches whatever point the
 other ranks reach next.
 
+Interrupts
+----------
+:func:`interrupt_signals` makes SIGINT and SIGTERM raise :class:`Interrupted` (a
+``KeyboardInterrupt``) on the main thread while a solve runs; :func:`deferred_interrupts` holds a
+signal back until a block that must not be cut (writing the last good state) is complete. What an
+interrupted solve writes uses no communication (every rank knows the converged steps), so it is
+written even when only some ranks got the signal; :func:`run_main` then ends the job as for any
+failure (every rank exits with 130 or 143, or the interrupted rank aborts the job after
+:func:`sync_timeout` seconds when the others are blocked in a collective call).
+
 Code that only rank 0 runs inside a :func:`collective` block must not make hidden collective calls:
 the first ``import dolfinx`` (or ``petsc4py.PETSc``) initialises PETSc on every rank together, so
 import those on all ranks before such a block.
@@ -41,9 +51,11 @@ from mpi4py import MPI
 from nemablend.solver.errors import (  # noqa: F401 - re-exported: the lead's modules import them from here
     EXIT_ERROR,
     EXIT_INTERRUPT,
+    EXIT_TERMINATED,
     EXIT_USER,
     CollectiveError,
     CollectiveUserError,
+    Interrupted,
     UserError,
     exit_code,
     one_line,
@@ -111,6 +123,68 @@ class Timer:
         out = dict(self.phases)
         out["total"] = time.perf_counter() - self.t0
         return out
+
+
+# --------------------------------------------------------------------------------------------
+# Interrupts
+# --------------------------------------------------------------------------------------------
+
+_defer_depth = 0  # > 0: inside deferred_interrupts
+_pending_signal: int | None = None  # a signal that arrived while deferred
+
+
+def _on_signal(signum: int, frame) -> None:  # noqa: ARG001 - the signal module's signature
+    global _pending_signal
+    if _defer_depth > 0:
+        _pending_signal = signum
+        return
+    raise Interrupted(signum)
+
+
+@contextmanager
+def interrupt_signals() -> Iterator[None]:
+    """While the block runs, SIGINT and SIGTERM raise :class:`Interrupted` on the main thread.
+
+    A signal that is ignored (``nohup``, SIGINT of a background job) stays ignored, a handler that
+    someone else installed stays installed; the previous handlers are restored at the end. Off the
+    main thread (where Python cannot install handlers) the block runs unchanged.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {}
+    for sig, ours in ((signal.SIGINT, (signal.default_int_handler, signal.SIG_DFL)),
+                      (signal.SIGTERM, (signal.SIG_DFL,))):
+        current = signal.getsignal(sig)
+        if current in ours:
+            saved[sig] = current
+            signal.signal(sig, _on_signal)
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+@contextmanager
+def deferred_interrupts() -> Iterator[None]:
+    """A signal that arrives during the block is raised (as :class:`Interrupted`) when the block ends.
+
+    For blocks that must complete on every rank once started: a set of files that belong together,
+    or collective calls (an interrupt inside one would leave the other ranks waiting). Nestable.
+    """
+    global _defer_depth, _pending_signal
+    _defer_depth += 1
+    try:
+        yield
+    finally:
+        _defer_depth -= 1
+        if _defer_depth == 0 and _pending_signal is not None:
+            signum, _pending_signal = _pending_signal, None
+            raise Interrupted(signum)
 
 
 # --------------------------------------------------------------------------------------------
@@ -307,7 +381,8 @@ def run_main(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[
       line itself and calls ``MPI_Abort(code)``; ``mpirun`` exits with ``code`` (after its own notice).
 
     Exit codes: :data:`EXIT_USER` (2) for a :class:`UserError`, :data:`EXIT_ERROR` (1) for any
-    other exception, :data:`EXIT_INTERRUPT` (130) for Ctrl-C; a ``SystemExit`` keeps its code
+    other exception, :data:`EXIT_INTERRUPT` (130) for Ctrl-C (SIGINT), :data:`EXIT_TERMINATED` (143) for
+    SIGTERM (:func:`interrupt_signals`); a ``SystemExit`` keeps its code
     (argparse's own message is not repeated). Tracebacks are printed (by the rank that raised,
     before the line) only in debug mode: ``debug=True``, ``--debug`` in ``argv`` or env
     ``NEMABLEND_DEBUG=1``; a :class:`UserError` never shows one.

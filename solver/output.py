@@ -386,11 +386,110 @@ def _plot_midsurface(path: Path, ref_xy: np.ndarray, def_xyz: np.ndarray, values
         plt.close(fig)
 
 
+#: the files of a last good state: ParaView's view, the raw state (what a resume reads), the record
+LAST_GOOD = ("last_good.xdmf", "last_good.npz", "last_good.json")
+
+
 def save_state(outdir: str | Path, msh, functions: Iterable, names: Sequence[str], meta: dict,
-               comm: MPI.Comm = MPI.COMM_WORLD) -> None:
-    """Keep the last good state on disk: ``last_good.xdmf`` (ParaView) + ``last_good.json`` (parameters)."""
+               comm: MPI.Comm = MPI.COMM_WORLD, state: dict | None = None) -> None:
+    """Keep the last good state on disk: ``last_good.xdmf`` (ParaView), ``last_good.npz`` (the raw
+    state of ``state``, name → Function, for a resume; with ``meta`` inside) and ``last_good.json``
+    (``meta``: parameters), written in that order, each atomically. An interrupt (SIGINT/SIGTERM)
+    during the writes is held back until all three are in place (the set stays consistent)."""
+    from nemablend.solver.mpiutils import deferred_interrupts
+
     outdir = Path(outdir)
-    write_xdmf(outdir / "last_good.xdmf", msh, list(functions), names)
-    with collective(comm, where=f"writing {outdir / 'last_good.json'}"):
+    with deferred_interrupts():
+        write_xdmf(outdir / "last_good.xdmf", msh, list(functions), names)
+        if state:
+            write_state_npz(outdir / "last_good.npz", state, meta, comm)
+        with collective(comm, where=f"writing {outdir / 'last_good.json'}"):
+            if comm.rank == 0:
+                atomic_write_json(outdir / "last_good.json", meta)
+
+
+def _owned_nodes(f) -> tuple[np.ndarray, np.ndarray]:
+    """(coordinates N×3, values N×bs) of the nodes this rank owns: a Function's values keyed by position."""
+    V = f.function_space
+    n = V.dofmap.index_map.size_local
+    bs = V.dofmap.index_map_bs
+    return V.tabulate_dof_coordinates()[:n].copy(), f.x.array[: n * bs].reshape(n, bs).copy()
+
+
+def write_state_npz(path: str | Path, state: dict, meta: dict, comm: MPI.Comm = MPI.COMM_WORLD) -> Path:
+    """The raw values of Functions with the coordinates of their nodes, gathered on rank 0, as one
+    ``.npz`` (``<name>.x``, ``<name>.v`` and ``meta``, a JSON string): readable on any number of ranks
+    (:func:`read_state_npz` maps the values back by position, not by the partition's numbering)."""
+    path = Path(path)
+    arrays: dict[str, np.ndarray] = {}
+    for name, f in state.items():
+        x, v = _owned_nodes(f)
+        x, v = gather_rows(x, comm), gather_rows(v, comm)
         if comm.rank == 0:
-            atomic_write_json(outdir / "last_good.json", meta)
+            arrays[f"{name}.x"], arrays[f"{name}.v"] = x, v
+    with collective(comm, where=f"writing {path}"):
+        if comm.rank == 0:
+            arrays["meta"] = np.array(json.dumps(_jsonable(meta)))
+            with atomic_path(path) as tmp:
+                with open(tmp, "wb") as fh:
+                    np.savez(fh, **arrays)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+    return path
+
+
+def read_state_npz(path: str | Path, state: dict, comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Load :func:`write_state_npz`'s values into the Functions of ``state`` (name → Function) on any
+    partition; returns the stored ``meta``. Collective; rank 0 reads the file.
+
+    Each node is matched to the stored node at the same position (a k-d tree; positions agree to
+    round-off, ~1e-15, since both meshes come from the same scene). The match must be one to one:
+    every node within 1e-8 × the domain's extent of exactly one stored node, and as many nodes as
+    stored.
+
+    Raises:
+        CollectiveUserError: on every rank, when the file is missing or unreadable, lacks a Function,
+            or its nodes do not match the mesh (another mesh or degree).
+    """
+    from scipy.spatial import cKDTree
+
+    from nemablend.solver.mpiutils import collective_check
+
+    path = Path(path)
+    data = None
+    with collective(comm, where=f"reading {path}"):
+        if comm.rank == 0:
+            if not path.is_file():
+                raise UserError(f"{path} does not exist (the raw state a resume needs)")
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+            missing = [n for n in state if f"{n}.x" not in data]
+            if missing:
+                raise UserError(f"{path} holds no state for {', '.join(missing)}")
+    data = comm.bcast(data, root=0)
+    for name, f in state.items():
+        xs, vs = data[f"{name}.x"], data[f"{name}.v"]
+        V = f.function_space
+        bs = V.dofmap.index_map_bs
+        X = V.tabulate_dof_coordinates()
+        n_owned = V.dofmap.index_map.size_local
+        n_global = comm.allreduce(n_owned, op=MPI.SUM)
+        ok = vs.ndim == 2 and vs.shape[1] == bs and len(xs) == n_global
+        collective_check(ok, f"{path}: '{name}' has {len(xs)} nodes of {vs.shape[1:] or 1} values, the mesh "
+                             f"{n_global} of {bs}: the state is of another mesh or degree", comm, user=True)
+        tol = 1e-8 * max(1.0, float(np.ptp(xs, axis=0).max()) if len(xs) else 1.0)
+        if len(X):
+            k = 2 if len(xs) > 1 else 1
+            dist, idx = cKDTree(xs).query(X, k=k)
+            dist, idx = dist.reshape(len(X), k), idx.reshape(len(X), k)
+            ok = bool(np.all(dist[:, 0] <= tol) and (k == 1 or np.all(dist[:, 1] > tol)))
+        else:
+            idx, ok = np.zeros((0, 1), dtype=int), True
+        collective_check(ok, f"{path}: the nodes of '{name}' do not match the mesh's one to one (another mesh)",
+                         comm, user=True)
+        owned = gather_rows(idx[:n_owned, 0], comm)
+        collective_check(comm.rank != 0 or len(np.unique(owned)) == len(xs),
+                         f"{path}: the nodes of '{name}' do not match the mesh's one to one", comm, user=True)
+        f.x.array[:] = vs[idx[:, 0]].reshape(-1)
+        f.x.scatter_forward()
+    return json.loads(str(data["meta"]))
