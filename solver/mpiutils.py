@@ -26,7 +26,7 @@ Interrupts
 ----------
 :func:`interrupt_signals` makes SIGINT and SIGTERM raise :class:`Interrupted` (a
 ``KeyboardInterrupt``) on the main thread while a solve runs; :func:`deferred_interrupts` holds a
-signal back until a block that must not be cut (writing the last good state) is complete. What an
+signal back until a block that must not be cut (the summary of an interrupt) is complete. What an
 interrupted solve writes uses no communication (every rank knows the converged steps), so it is
 written even when only some ranks got the signal; :func:`run_main` then ends the job as for any
 failure (every rank exits with 130 or 143, or the interrupted rank aborts the job after

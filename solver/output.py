@@ -393,19 +393,20 @@ LAST_GOOD = ("last_good.xdmf", "last_good.npz", "last_good.json")
 def save_state(outdir: str | Path, msh, functions: Iterable, names: Sequence[str], meta: dict,
                comm: MPI.Comm = MPI.COMM_WORLD, state: dict | None = None) -> None:
     """Keep the last good state on disk: ``last_good.xdmf`` (ParaView), ``last_good.npz`` (the raw
-    state of ``state``, name → Function, for a resume; with ``meta`` inside) and ``last_good.json``
-    (``meta``: parameters), written in that order, each atomically. An interrupt (SIGINT/SIGTERM)
-    during the writes is held back until all three are in place (the set stays consistent)."""
-    from nemablend.solver.mpiutils import deferred_interrupts
+    state of ``state``, name → Function, with ``meta`` inside: what a resume reads) and
+    ``last_good.json`` (``meta``), written in that order, each atomically.
 
+    No interrupt is held back here (Open MPI kills the ranks a second after forwarding a SIGTERM):
+    a write cut off leaves each file complete, the ``.npz`` at most one step ahead of the ``.json``,
+    and a resume goes on from the ``.npz``, which carries its own record.
+    """
     outdir = Path(outdir)
-    with deferred_interrupts():
-        write_xdmf(outdir / "last_good.xdmf", msh, list(functions), names)
-        if state:
-            write_state_npz(outdir / "last_good.npz", state, meta, comm)
-        with collective(comm, where=f"writing {outdir / 'last_good.json'}"):
-            if comm.rank == 0:
-                atomic_write_json(outdir / "last_good.json", meta)
+    write_xdmf(outdir / "last_good.xdmf", msh, list(functions), names)
+    if state:
+        write_state_npz(outdir / "last_good.npz", state, meta, comm)
+    with collective(comm, where=f"writing {outdir / 'last_good.json'}"):
+        if comm.rank == 0:
+            atomic_write_json(outdir / "last_good.json", meta)
 
 
 def _owned_nodes(f) -> tuple[np.ndarray, np.ndarray]:

@@ -502,11 +502,14 @@ def _continuation_setup(sc: Scene, run: _Run | None, param, name: str, target: f
         run.parameter, run.param = name, param
     if run is not None and run.resume is not None:
         meta = output.read_state_npz(run.outdir / "last_good.npz", named, comm)
-        collective_ok = meta.get("value") == run.resume.get("value") and meta.get("scene_key") == sc.key()
         from nemablend.solver.mpiutils import collective_check
 
-        collective_check(collective_ok, f"{run.outdir}: last_good.npz (step {meta.get('step')}) and last_good.json "
-                         f"(step {run.resume.get('step')}) disagree (a write was cut off): solve again", comm, user=True)
+        collective_check(meta.get("scene_key") == sc.key(), f"{run.outdir}/last_good.npz is of scene key "
+                         f"{meta.get('scene_key')}, not {sc.key()} (last_good.json's): solve again", comm, user=True)
+        if meta.get("step") != run.resume.get("step"):  # a run cut off between the two writes
+            print0(f"[{sc.name}] last_good.npz is of step {meta.get('step')}, last_good.json of step "
+                   f"{run.resume.get('step')}: resuming from the .npz (written first)", comm=comm)
+        run.resume = meta
         param.value = float(meta["value"])
         kw["step"] = float(meta["next_step"])
         kw["first_index"] = int(meta["step"])
@@ -834,7 +837,7 @@ def solve(sc: Scene, outdir: str | Path | None = None, comm=MPI.COMM_WORLD, exis
     finally:
         _ACTIVE = previous
     if meta is not None:
-        res.summary["resumed_from"] = _resumed_from(meta)
+        res.summary["resumed_from"] = _resumed_from(run.resume)
         output.write_summary(outdir, res.summary, comm=comm)
     return res
 
