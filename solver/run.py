@@ -572,17 +572,28 @@ def _interrupted(run: _Run, err: KeyboardInterrupt, comm) -> "Interrupted":
     CLI's exit path aborts the job after its timeout). The energy of the last good state is its
     step's ``solver_energy``; the physical energies are computed by the resumed run.
     """
+    import json
+
     from nemablend.solver import output
     from nemablend.solver.errors import Interrupted
 
     signum = getattr(err, "signum", 2)
     sig = Interrupted(signum).signal_name
-    sc, steps = run.sc, run.steps
+    sc, steps, pname = run.sc, run.steps, run.parameter
+    if comm.rank == 0:  # the signal may have come after last_good.json was written but before save() returned
+        try:
+            saved = json.loads((run.outdir / "last_good.json").read_text())
+            if len(saved.get("steps", [])) > len(steps) and saved.get("scene_key") == sc.key():
+                steps, run.last_good = list(saved["steps"]), "last_good.xdmf"
+                pname = pname or saved.get("parameter")
+        except (OSError, ValueError):
+            pass
     trial = float(run.param.value) if run.param is not None else None
-    last = steps[-1][run.parameter] if steps else None
+    pname = pname or "s"
+    last = steps[-1].get(pname) if steps else None
     where = {"setup": "while building the mesh and the forms", "solve": "during the solve",
              "output": "after the solve, while writing the outputs"}[run.phase]
-    failure = {"step": len(steps) + (1 if run.phase != "output" else 0), "parameter": run.parameter or "s",
+    failure = {"step": len(steps) + (1 if run.phase != "output" else 0), "parameter": pname,
                "value": last, "trial_value": trial if run.phase == "solve" else None,
                "reason": f"interrupted ({sig}) {where}", "signal": sig, "phase": run.phase,
                "last_good_state": run.last_good}
@@ -604,7 +615,7 @@ def _interrupted(run: _Run, err: KeyboardInterrupt, comm) -> "Interrupted":
         output.atomic_write_json(run.outdir / "summary.json", summary)
     msg = f"interrupted ({sig}) {where}"
     if run.last_good:
-        msg += (f"; last good state {run.outdir}/last_good.xdmf (step {len(steps)}, {run.parameter} = {last:.6g}); "
+        msg += (f"; last good state {run.outdir}/last_good.xdmf (step {len(steps)}, {pname} = {last:.6g}); "
                 f"continue with --resume {run.outdir}")
     return Interrupted(signum, msg)
 

@@ -14,6 +14,7 @@ steps (7 s serially); the 3D one a P2 slab of the same segment at h = 0.05 (729 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -121,6 +122,54 @@ def test_sigterm_of_mpirun_then_resume_on_one_rank(tmp_path: Path, reference_2d:
     # (step 3, ~60 iterations: 59 serially, 58 from the 2-rank state; the state differs by round-off)
     assert [v for v, _ in _steps(s)] == [v for v, _ in _steps(reference_2d)]
     assert abs(s["energy"]["total"] / reference_2d["energy"]["total"] - 1) <= RTOL
+
+
+def _descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            kids = []
+        out += [int(k) for k in kids]
+        todo += [int(k) for k in kids]
+    return out
+
+
+def _world_rank(pid: int) -> int | None:
+    try:
+        env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+    except OSError:
+        return None
+    ranks = [int(e.split(b"=", 1)[1]) for e in env if e.startswith(b"OMPI_COMM_WORLD_RANK=")]
+    return ranks[0] if ranks else None
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds the ranks through /proc")
+def test_sigterm_of_rank_0_alone_does_not_hang(tmp_path: Path):
+    """Only rank 0 gets the signal, rank 1 goes on into the next collective call: rank 0 writes the
+    summary (no communication), waits NEMABLEND_SYNC_TIMEOUT = 3 s for rank 1 and aborts the job with 143."""
+    out = tmp_path / "run"
+    env = {**clean_env(), "NEMABLEND_SYNC_TIMEOUT": "3"}
+    cmd = mpirun_prefix(2) + [*NEMABLEND, "solve", *SCENE_2D, "--quiet", "--out", str(out)]
+    err = tmp_path / "stderr"
+    with open(err, "w") as fh:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh, env=env)
+        deadline = time.monotonic() + 300
+        while not (out / "last_good.json").exists():
+            assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
+            time.sleep(0.02)
+        rank0 = [p for p in _descendants(proc.pid) if _world_rank(p) == 0 and "python" in
+                 Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]
+        assert len(rank0) == 1, rank0
+        t0 = time.monotonic()
+        os.kill(rank0[0], signal.SIGTERM)
+        code = proc.wait(timeout=120)
+        waited = time.monotonic() - t0
+    assert code == 143, err.read_text()  # MPI_Abort(143) of the interrupted rank
+    assert waited < 60, waited  # 3 s of waiting for rank 1, then the abort: no hang
+    _check_interrupted(out, "SIGTERM")
 
 
 def test_sigterm_serial_3d_then_resume(tmp_path: Path):
