@@ -46,13 +46,19 @@ def _summary(out: Path) -> dict:
 
 
 def _interrupt(args: list[str], out: Path, sig: int, nprocs: int = 1) -> tuple[int, str]:
-    """Start a solve, send ``sig`` as soon as its first last good state is on disk; (exit code, stderr)."""
+    """Start a solve, send ``sig`` as soon as its first last good state is on disk; (exit code, stderr).
+
+    Under mpirun the ranks get 3 s between Open MPI 4's SIGTERM and its SIGKILL instead of the default 1 s
+    (docs/scenes.md): on this shared 2-core machine the default second was missed twice in ~20 runs.
+    """
     cmd = [*NEMABLEND, "solve", *args, "--quiet", "--out", str(out)]
+    env = clean_env()
     if nprocs > 1:
         cmd = mpirun_prefix(nprocs) + cmd
+        env["OMPI_MCA_odls_base_sigkill_timeout"] = "3"
     err = out.parent / f"{out.name}.stderr"
     with open(err, "w") as fh:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh, env=clean_env())
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh, env=env)
         deadline = time.monotonic() + 300
         while not (out / "last_good.json").exists():
             assert proc.poll() is None, f"the solve ended ({proc.returncode}) before its first step:\n{err.read_text()}"
