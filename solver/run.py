@@ -306,7 +306,7 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
             rec["failure"] = _failure(1, "s", float(sc.s), err, None)
             return rec
         rec["steps"] = [_step_record("s", float(sc.s), res.iterations, res.stable, res.negative_eigenvalues,
-                                     res.energy)]
+                                     res.energy, converged=bool(res.converged))]
         rec["result"] = res
         if run is not None:
             run.phase = "output"
@@ -428,11 +428,12 @@ def _solve_slab(sc: Scene, prob, outdir: Path | None, comm) -> dict:
 
 
 # ============================================================================ interruption and resume
-def _step_record(name: str, value: float, iterations: int, stable, negative, energy: float) -> dict:
-    """One converged step of the summary's ``per_step`` (``solver_energy``: the functional the Newton
-    minimised, augmented-Lagrangian terms included)."""
+def _step_record(name: str, value: float, iterations: int, stable, negative, energy: float,
+                 converged: bool = True) -> dict:
+    """One step of the summary's ``per_step`` (``solver_energy``: the functional the Newton minimised,
+    augmented-Lagrangian terms included)."""
     return {name: float(value), "newton_iterations": int(iterations), "stable": stable,
-            "negative_eigenvalues": negative, "converged": True, "solver_energy": float(energy)}
+            "negative_eigenvalues": negative, "converged": bool(converged), "solver_energy": float(energy)}
 
 
 def _append_step(done: list, record: dict) -> None:
