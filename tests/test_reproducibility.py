@@ -3,7 +3,7 @@
 Each solve runs the CLI (``--json``) in a subprocess. The reference of each comparison is the serial
 run. Tolerances: 1e-10 relative in the energy between rank counts (the partition changes only the
 order of floating-point sums and MUMPS's pivot order: after a converged Newton the energies differ
-by ~1e-15 relative, measured 6e-16 (2 ranks) and 8e-16 (3 ranks) in 2D, 4e-16 and 2e-16 in 3D); the
+by ~1e-15 relative, measured 6.7e-16 on 2 and on 3 ranks in 2D, 4.4e-16 and 2.2e-16 in 3D); the
 certificate (stable, number of negative eigenvalues) must be identical; the continuation's parameter
 values too (a different step sequence would be another path). A rerun on the same rank count:
 1e-13 relative (measured: bitwise equal, serially and on 2 ranks; threaded BLAS may reorder sums).
