@@ -58,7 +58,9 @@ def _interrupt(args: list[str], out: Path, sig: int, nprocs: int = 1) -> tuple[i
         env["OMPI_MCA_odls_base_sigkill_timeout"] = "3"
     err = out.parent / f"{out.name}.stderr"
     with open(err, "w") as fh:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh, env=env)
+        # SIGINT at its default in the child: a test run in the background of a shell inherits it ignored
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh, env=env,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         deadline = time.monotonic() + 300
         while not (out / "last_good.json").exists():
             assert proc.poll() is None, f"the solve ended ({proc.returncode}) before its first step:\n{err.read_text()}"
