@@ -12,7 +12,7 @@ the free-thickness model) is a cone metric (docs/theory.md, "Defect cones, spira
 
     sin β = c_θθ(α) = λ₁² cos²α + λ₁⁻² sin²α,     Δ = 2π (1 − c_θθ),     flat at tan α_flat = λ₁
 
-(λ₁ = ((1 + s)/(1 + s₀))^{1/3}; s₀ = 1/2, s = 0: α_flat = 42.1010°). Both 2D models give the same
+(λ₁ = ρ^{1/4}, ρ = (1 + s)/(1 + s₀); s₀ = 1/2, s = 0: α_flat = 42.1010°). Both 2D models give the same
 angles (a dilation changes none). At α_flat the planar map y = r (cos θ', sin θ', 0),
 θ' = θ + (λ₁ − 1/λ₁) ln r, realises the optimal metric with no bending: the energy is the lower
 bound h f₁min × area, and the flat state is the minimiser. Near α_flat a flat sheet costs a

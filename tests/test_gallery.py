@@ -10,6 +10,7 @@ the two 2D models must agree since a uniform dilation changes no angle (a disagr
 """
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -100,3 +101,44 @@ def test_spiral_30_half_angle_is_the_metric_prediction():
     assert ref["prediction"]["half_angle_deg"] == pytest.approx(66.71627, abs=1e-4)
     assert abs(ref["half_angle_error_deg"]) < 0.25, ref["half_angle_deg"]
     assert ref["gauss_bonnet"]["deficit_length"] == pytest.approx(ref["prediction"]["deficit"], rel=0.03)
+
+
+def test_spiral_demo_serial_and_two_ranks(tmp_path):
+    """The spiral sweep demo at a tiny size (two α, one per model): its outputs (spiral.json,
+    spiral.png, one summary per run), every run converged, the predictions of the table against
+    the closed form, and the same energies and angles on 1 and 2 ranks (solver tolerance, 1e-8)."""
+    from helpers import run_script
+
+    lam1 = (1.0 / 1.5) ** 0.25  # ρ^(1/4), ρ = (1 + s)/(1 + s0), s0 = 1/2, s = 0 (docs/theory.md)
+    tiny = ["--size", "0.4", "--h", "0.03", "--alphas", "30", "--free-alphas", "flat"]
+    tables = []
+    for n in (1, 2):
+        out = tmp_path / f"np{n}"
+        run_script("demos/spiral.py", ["--out", str(out), *tiny], nprocs=n, timeout=900)
+        assert (out / "spiral.png").stat().st_size > 0
+        table = json.loads((out / "spiral.json").read_text())
+        assert [(r["model"], r["alpha_deg"]) for r in table["runs"]] == [("2d-blended", 30.0),
+                                                                         ("2d-blended-free", ALPHA_FLAT)]
+        for r in table["runs"]:
+            assert r["converged"] and r["failure"] is None, r["failure"]
+            run_dir = out / f"{r['model']}-alpha{r['alpha_deg']:.3f}"
+            assert json.loads((run_dir / "summary.json").read_text())["ranks"] == n
+        tables.append(table)
+    cone, flat = tables[0]["runs"]
+    a = math.radians(30.0)
+    assert cone["predicted"]["half_angle_deg"] == pytest.approx(
+        math.degrees(math.asin(lam1 ** 2 * math.cos(a) ** 2 + math.sin(a) ** 2 / lam1 ** 2)), abs=1e-9)
+    # measured at this h and mesh: 67.022° against 66.716° (the thick sheet's edge layers); 0.5° bounds it
+    assert abs(cone["half_angle_deg"] - cone["predicted"]["half_angle_deg"]) < 0.5
+    assert flat["flat"] is True and flat["predicted"]["kind"] == "flat"
+    for r1, r2 in zip(*(t["runs"] for t in tables)):
+        for key in ("total", "stretching", "bending"):
+            assert r1["energy"][key] == pytest.approx(r2["energy"][key], rel=1e-8, abs=1e-14), key
+        for key, tol in (("half_angle_deg", 1e-8), ("K_integral_annulus", 1e-8), ("deficit_length", 1e-4)):
+            if r1[key] is None:
+                assert r2[key] is None
+            else:
+                # the circle-based deficit is partition-dependent: measured at 30° on the same state
+                # (energies 6e-16, β 3e-9 apart) 0.4980237 vs 0.4980185 (1e-5), ∮k_g on r1 2e-4 apart;
+                # 1e-4 holds it until the diagnostics' circle interpolation is made rank-independent
+                assert abs(r1[key] - r2[key]) <= tol * max(abs(r1[key]), 1.0), (key, r1[key], r2[key])
