@@ -475,8 +475,11 @@ def gauss_bonnet_measure(ref_xy: np.ndarray, def_xyz: np.ndarray, a: float, b: f
     from scipy.interpolate import CloughTocher2DInterpolator
     from scipy.spatial import Delaunay
 
-    ref = np.asarray(ref_xy, float)[:, :2]
-    X = np.asarray(def_xyz, float)
+    # lexicographic order first: a mesh has cocircular vertices, whose Delaunay triangulation (and so the
+    # interpolant) would otherwise depend on the input order, i.e. on the partition the rows came from
+    order = np.lexsort((np.asarray(ref_xy, float)[:, 1], np.asarray(ref_xy, float)[:, 0]))
+    ref = np.asarray(ref_xy, float)[order, :2]
+    X = np.asarray(def_xyz, float)[order]
     tri = Delaunay(ref)
     T = tri.simplices
     P = X[T]  # (ntri, 3 corners, 3)

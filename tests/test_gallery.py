@@ -134,11 +134,10 @@ def test_spiral_demo_serial_and_two_ranks(tmp_path):
     for r1, r2 in zip(*(t["runs"] for t in tables)):
         for key in ("total", "stretching", "bending"):
             assert r1["energy"][key] == pytest.approx(r2["energy"][key], rel=1e-8, abs=1e-14), key
-        for key, tol in (("half_angle_deg", 1e-8), ("K_integral_annulus", 1e-8), ("deficit_length", 1e-4)):
+        for key, tol in (("half_angle_deg", 1e-8), ("K_integral_annulus", 1e-8), ("deficit_length", 1e-8)):
             if r1[key] is None:
                 assert r2[key] is None
             else:
-                # the circle-based deficit is partition-dependent: measured at 30° on the same state
-                # (energies 6e-16, β 3e-9 apart) 0.4980237 vs 0.4980185 (1e-5), ∮k_g on r1 2e-4 apart;
-                # 1e-4 holds it until the diagnostics' circle interpolation is made rank-independent
+                # the circle-based deficit interpolates the gathered vertices in a fixed (lexicographic)
+                # order, so the partition does not enter (it did: 1e-5 apart on 1 and 2 ranks before)
                 assert abs(r1[key] - r2[key]) <= tol * max(abs(r1[key]), 1.0), (key, r1[key], r2[key])

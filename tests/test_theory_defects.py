@@ -242,6 +242,27 @@ def test_gauss_bonnet_on_the_embedding():
         assert 2 * np.pi - total == pytest.approx(dc.gauss_bonnet(r1, 1.0)["tip_curvature"], rel=1e-9)
 
 
+def test_gauss_bonnet_measure_on_the_ideal_cone_in_any_vertex_order():
+    """gauss_bonnet_measure on the closed-form cone sampled at polar vertices (rings of cocircular points):
+    no curvature in the annulus (polyhedral sum 0 to round-off: the ideal cone's vertex polyhedron is
+    developable), the deficit from the circles' lengths 2π(1 − sin β) to 1e-5 (the chords of 48-gon
+    circles: both lengths shrink by the same factor 1 − O(1/48²), the distance by less), and the same
+    numbers, bitwise, for the vertices in another order (the rows of another partition)."""
+    from nemablend.forms.defects import gauss_bonnet_measure
+
+    dc = DefectCone(0.5, 0.0, 0.0)
+    r, t = np.linspace(0.1, 1, 19), np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    R, T = np.meshgrid(r, t)
+    ref = np.c_[(R * np.cos(T)).ravel(), (R * np.sin(T)).ravel()]
+    X = dc.shape(ref[:, 0], ref[:, 1])
+    a = gauss_bonnet_measure(ref, X, 0.35, 0.7)
+    assert abs(a["K_integral_polyhedral"]) < 1e-12
+    assert a["deficit_length"] == pytest.approx(2 * np.pi * (1 - dc.c_tt), rel=1e-5)
+    p = np.random.default_rng(1).permutation(len(ref))
+    b = gauss_bonnet_measure(ref[p], X[p], 0.35, 0.7)
+    assert a == b
+
+
 # ----------------------------------------------------------------------------------------------
 # flat angle, classification, model independence
 # ----------------------------------------------------------------------------------------------
