@@ -13,7 +13,8 @@ The comparison: the energy per area, its excess over the stretching bound,
 
 (the pointwise minimum of the stretching density of the model's family: free thickness for ``3d`` and
 the free-thickness 2D models, area-preserving for the paper's; for the 3D slab h F₁ is a strict lower
-bound, so c ≥ 0 up to the discretisation), i.e. the O(h³) coefficient of E = h F₁ + h³ F₃ + …, and
+bound, so c ≥ 0 up to the discretisation; on a disk F₁ and A are those of the meshed polygon, whose
+area the defect diagnostics report), i.e. the O(h³) coefficient of E = h F₁ + h³ F₃ + …, and
 the gaps (E_3d − E_model)/A with their fitted rates in h: a 2D model that is the slab's limit at O(h³)
 has a gap o(h³). Tables (Markdown), a figure (PNG) and ``results.json`` are written to ``<out>``.
 
@@ -205,6 +206,9 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
                "wall_s": (s or {}).get("wall_time_s", {}).get("total")}
         if s and s.get("converged") and bound is not None:
             F1, A = bound
+            eb = (s.get("reference") or {}).get("energy_bound") or {}
+            if eb.get("area"):  # a disk's mesh is a polygon: its own area (an O(size²) smaller one) rescales F₁
+                F1, A = F1 * eb["area"] / A, eb["area"]
             E = float(s["energy"]["total"])
             row.update({"E": E, "E_per_area": E / A, "F1": F1, "A": A, "c3": (E - sc.h * F1) / (sc.h ** 3 * A)})
         rows.append(row)

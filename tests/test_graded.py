@@ -96,8 +96,9 @@ def _c3(name: str, **kw) -> tuple[float, dict]:
 def test_2d_models_on_the_graded_strip():
     """h = 0.05, 10 x 10 P2 cells: the two free-thickness models differ by F3/A (0.03045) at O(h^3) and the
     relaxed model's own c3 is 0. On one mesh the in-plane states coincide to O(h^2), so the difference
-    c3_free - c3_relaxed cancels most of the discretisation error; what remains is the O(h^2) term of
-    c3(h) (measured by the h-study: 7 % at h = 0.1, 2.5 % at h = 0.07, docs/validation.md): tolerance 5 %.
+    c3_free - c3_relaxed cancels most of the discretisation error; what remains is the higher-order part
+    of c3(h), about linear in h (measured by the h-study on the finer meshes: 7 % at h = 0.1, 2.8 % at
+    h = 0.05, 1.6 % at h = 0.035, docs/validation.md): tolerance 5 %.
     The relaxed model's c3 is a discretisation error (C0-IP, O(size^2): 2.3e-3 at size 0.1 and
     6.0e-4 at 0.05 at h = 0.1; 2.6e-3 at size 0.1, h = 0.05): below 15 % of the free model's F3."""
     pred = STRIPS["across"].predictions()["c3_per_area"]
