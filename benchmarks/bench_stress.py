@@ -1,33 +1,52 @@
-"""Stress sweep of the 2D solvers on the ribbon segment: every run must end converged and certified
-(stable or not) or failed with a diagnosis, and no converged run may report a wrong answer.
+"""Stress sweep of the 2D and 3D solvers on the ribbon and on disk scenes: every run must end converged
+and certified (stable or not) or failed with a diagnosis, and no converged run may report a wrong answer.
 
-The sweep: actuation (s₀, s) over a grid in (−1, 2]² including heating (s < s₀) and values near −1;
-h = 0.05 and 0.01 (``--wide``: down to 0.005, the flat and the sphere start, two perturbation seeds);
-continuation from small steps to a single jump; both 2D models. Each run is one :func:`nemablend.solver.run.solve` of
-the ``ribbon-segment`` scene on a coarse mesh (its purpose is robustness, not accuracy) with
-``solver.recheck``: the final residual is re-assembled and the Hessian re-factorised, independently
-of the solve's bookkeeping. Checks on every converged run:
+The sweep is a list of blocks, each a grid (a product of its entries) over one scene family:
 
-- the recheck agrees (residual at tolerance, the same negative pivots);
-- the energy is at least the stretching minimum h f₁,min |S| of the model (a lower bound for any state;
-  1e-6 relative slack for the discrete constraint), and, where the closed-form sphere ribbon exists
-  (−1 < s₀ < s), at most the analytic zone's stretching + bending on the segment (an admissible
-  competitor; a run above it is flagged ``above_zone``: a local minimum or a discretisation too
-  coarse for the scene, never counted as converged-and-right).
+- ``ribbon-2d``: the ``ribbon-segment`` scene, both 2D models, actuation (s₀, s) over a grid in (−1, 2]²
+  including heating (s < s₀) and values near −1, h from 0.2 (thick) down, continuation from small steps
+  to a single jump, two perturbation seeds, on a coarse structured mesh (its purpose is robustness);
+- ``ribbon-mesh``: the same scene on an unstructured (gmsh) mesh and on 1:4 high-aspect cells;
+- ``ribbon-3d``: the 3D slab (P2, coarse, flat start), h ∈ {0.2, 0.1, 0.05}, cooling and heating;
+- ``disk``: the ``cone``, ``anticone`` and ``spiral`` scenes on a small mesh (size 0.3, hole 0.15);
+- ``ranks``: a subset re-run on 2 and 3 MPI ranks (``mpirun`` subprocesses of the CLI, ``--json``),
+  which must give the rank-1 run's outcome and energy to 1e-8.
 
-Outcome classes: ``stable``, ``unstable`` (converged saddle), ``failed: <reason>`` (line search,
-shift limit, iteration limit, non-finite energy, constraint, continuation), and ``wrong`` (a converged
-run that fails a check: must be zero). Printed as a table by class and by region; written to
-``benchmarks/results/stress/``. ``--quick`` is the CI-sized subset (tests/test_stress.py).
+Each run is one solve with ``solver.recheck``: the final residual is re-assembled and the Hessian
+re-factorised, independently of the solve's bookkeeping. Checks on every converged run:
 
-    .venv/bookworm/bin/python benchmarks/bench_stress.py [--quick]
+- the recheck agrees (residual at tolerance, the same negative pivots) and the energy's parts add up
+  to its total;
+- the energy is at least a lower bound valid for every state: 2D, the model's stretching minimum
+  h f₁,min × the meshed area (1e-6 relative slack for the discrete constraint; on disks the meshed
+  polygon's area, ``reference.energy_bound``); 3D, 3ρ^{-1/3} ∫ J^{2/3} ≥ 3ρ^{-1/3} V (1 − rms(J − 1))
+  (the free body's pointwise minimum at J = det F, with J^{2/3} ≥ 1 − |J − 1| and Cauchy-Schwarz: the
+  discrete constraint holds at the cell centroids only, so the rms of J − 1 over the slab is the slack);
+- 3D: det F > 0 at every sampled point (``det_F.pointwise_min``) and at the centroids;
+- where the closed-form sphere ribbon exists (−1 < s₀ < s), the energy is compared with the analytic
+  zone's stretching + bending on the segment (an admissible competitor for the 2D model; for the 3D
+  slab the free-thickness zone at the same h): a run above it is flagged ``above_zone`` (a local
+  minimum or a discretisation too coarse for the scene, reported in its own column).
+
+Outcome classes: ``stable``, ``unstable`` (converged saddle), ``failed: <diagnosis>`` (line search,
+shift limit, iteration limit, non-finite energy, det F ≤ 0, constraint, continuation, linear solve),
+``refused`` (the scene check), ``crashed`` and ``wrong`` (a converged run that fails a check, or a
+multi-rank run that differs from its rank-1 run: must be zero). Printed as tables by class and by
+region; written to ``benchmarks/results/stress/``. ``--quick`` is the CI-sized subset
+(tests/test_stress.py).
+
+    nice -n 10 .venv/bookworm/bin/python benchmarks/bench_stress.py [--quick | --wide]
 """
 from __future__ import annotations
 
 import argparse
 import itertools
 import json
+import math
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -37,15 +56,49 @@ ROOT = Path(__file__).resolve().parents[1]
 
 ACTUATIONS = [(0.5, 1.0), (0.5, 0.7), (-0.5, 0.5), (0.0, 1.5), (-0.9, 0.0), (1.0, 2.0),  # cooling (s > s0)
               (0.5, 0.2), (1.0, 0.5), (0.5, -0.5), (0.0, -0.9), (2.0, 1.0)]  # heating (s < s0)
-QUICK = {"actuations": [(0.5, 1.0), (-0.5, 0.5), (0.5, 0.2), (0.0, -0.9)], "hs": [0.02], "steps": [1.0],
-         "starts": ["auto"], "seeds": [2026], "models": ["2d-blended-free", "2d-blended"]}
-FULL = {"actuations": ACTUATIONS, "hs": [0.05, 0.01], "steps": [0.125, 1.0],
-        "starts": ["auto"], "seeds": [2026], "models": ["2d-blended-free", "2d-blended"]}
-#: the larger grid (h down to 0.005, both starts, two seeds: ~700 runs, hours here): ``--wide``
-WIDE = {**FULL, "hs": [0.05, 0.02, 0.01, 0.005], "starts": ["auto", "flat"], "seeds": [2026, 7]}
+MODELS_2D = ["2d-blended-free", "2d-blended"]
+COARSE_2D = {"coarse 12x4": ["domain.cells=[12, 4]"]}
+#: unstructured and 1:4 high-aspect meshes of the segment (the second on length 1, 6 x 16 cells)
+MESHES_2D = {"gmsh 0.25": ["domain.mesh=gmsh", "domain.size=0.25"],
+             "aspect 1:4 (48x3)": ["domain.cells=[48, 3]"],
+             "aspect 4:1 (6x16, L=1)": ["domain.length=1", "domain.cells=[6, 16]"]}
+SLAB = {"P2 size 0.34": ["discretisation.degree=2", "domain.size=0.34"]}
+DISK = {"size 0.3": ["domain.size=0.3", "director.core_radius=0.15"]}
+
+
+def block(family: str, scene: str, **grid) -> dict:
+    """One block of the sweep: a product over its entries (defaults: one value each)."""
+    base = {"models": [None], "actuations": [(None, None)], "hs": [None], "steps": [1.0], "starts": ["auto"],
+            "seeds": [2026], "meshes": {"default": []}, "ranks": [1]}
+    return {"family": family, "scene": scene, **base, **grid}
+
+
+QUICK = [block("ribbon-2d", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0), (-0.5, 0.5), (0.5, 0.2), (0.0, -0.9)],
+               hs=[0.02], meshes=COARSE_2D),
+         block("ribbon-3d", "ribbon-segment", models=["3d"], actuations=[(0.5, 0.2)], hs=[0.1], starts=["flat"], meshes=SLAB),
+         block("disk", "cone", hs=[0.05], meshes=DISK)]
+#: the families first, the big 2D ribbon grid last (a --budget cuts the end of the list)
+FULL = [block("ribbon-3d", "ribbon-segment", models=["3d"], actuations=[(0.5, 1.0), (-0.5, 0.5), (0.5, 0.2), (1.0, 0.5)],
+              hs=[0.2, 0.1, 0.05], starts=["flat"], meshes=SLAB),
+        block("disk", "cone", actuations=[(0.5, 0.0), (0.5, 1.0), (0.0, -0.9)], meshes=DISK),
+        block("disk", "anticone", actuations=[(0.5, 0.0)], meshes=DISK),
+        block("disk", "spiral", actuations=[(0.5, 0.0), (0.5, 1.0)], meshes=DISK),
+        block("ranks", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0), (0.5, -0.5)], hs=[0.01],
+              meshes={"gmsh 0.25": MESHES_2D["gmsh 0.25"]}, ranks=[1, 2, 3]),
+        block("ranks", "ribbon-segment", models=["3d"], actuations=[(0.5, 1.0)], hs=[0.1], starts=["flat"],
+              meshes=SLAB, ranks=[1, 2, 3]),
+        block("ranks", "cone", hs=[0.05], meshes=DISK, ranks=[1, 2, 3]),
+        block("ribbon-mesh", "ribbon-segment", models=MODELS_2D, actuations=ACTUATIONS[::2], hs=[0.01], meshes=MESHES_2D),
+        block("ribbon-2d", "ribbon-segment", models=MODELS_2D, actuations=ACTUATIONS, hs=[0.01], seeds=[7],
+              meshes=COARSE_2D),  # the second perturbation seed (the first is in the next block)
+        block("ribbon-2d", "ribbon-segment", models=MODELS_2D, actuations=ACTUATIONS, hs=[0.2, 0.05, 0.01],
+              steps=[0.125, 1.0], meshes=COARSE_2D)]
+#: the larger grid (h down to 0.005, both starts: hours here): ``--wide``
+WIDE = [*FULL[:-1], {**FULL[-1], "hs": [0.2, 0.05, 0.02, 0.01, 0.005], "starts": ["auto", "flat"]}]
 FAILURE_CLASSES = (("line search", "line search"), ("shift", "shift limit"), ("no convergence", "iteration limit"),
-                   ("initial energy", "non-finite energy"), ("nan", "non-finite energy"), ("outer loop", "constraint"),
-                   ("step", "continuation"))
+                   ("initial energy", "non-finite energy"), ("nan", "non-finite energy"), ("inf", "non-finite energy"),
+                   ("det f", "det F <= 0"), ("inverted", "det F <= 0"), ("outer loop", "constraint"),
+                   ("augmented lagrangian", "constraint"), ("linear solve", "linear solve"), ("step", "continuation"))
 
 
 def classify_failure(reason: str) -> str:
@@ -56,93 +109,186 @@ def classify_failure(reason: str) -> str:
     return "other"
 
 
+def lower_bound(s: dict, sc) -> float | None:
+    """A lower bound of the energy of every state of the scene's discrete problem (see the module doc)."""
+    from nemablend.forms.energies import AREA_PRESERVING, FREE_THICKNESS, min_stretching_density, rho
+
+    d = sc.domain
+    if sc.is3d:
+        vol = 2 * sc.h * float(d.length) * float(d.width)
+        rms = float((s.get("constraint_residual") or {}).get("L2", math.inf))
+        return 3 * float(rho(sc.s0, sc.s)) ** (-1 / 3) * vol * max(0.0, 1 - rms)
+    if d.kind == "ribbon":
+        em = AREA_PRESERVING if sc.model == "2d-blended" else FREE_THICKNESS
+        return sc.h * float(min_stretching_density(sc.s0, sc.s, em)) * float(d.length) * float(d.width)
+    eb = (s.get("reference") or {}).get("energy_bound")
+    return eb["stretching_min"] if eb else None
+
+
 def checks(s: dict, sc) -> list[str]:
     """What is wrong with a converged run (empty: nothing)."""
-    from nemablend.forms.energies import AREA_PRESERVING, FREE_THICKNESS, min_stretching_density
-
     bad = []
     rc = s.get("recheck") or {}
     if not rc.get("consistent"):
         bad.append(f"recheck {rc}")
-    em = AREA_PRESERVING if sc.model == "2d-blended" else FREE_THICKNESS
-    L = float(sc.domain.length)
-    lower = sc.h * float(min_stretching_density(sc.s0, sc.s, em)) * L
-    if not s["energy"]["total"] >= lower * (1 - 1e-6):
-        bad.append(f"energy {s['energy']['total']:.10g} below the stretching minimum {lower:.10g}")
+    e = s["energy"]
+    if not math.isfinite(e["total"]):
+        bad.append(f"energy {e['total']}")
+    parts = [k for k in ("stretching", "bending", "interior_penalty_terms") if k in e]
+    if parts and not abs(sum(e[k] for k in parts) - e["total"]) <= 1e-10 * abs(e["total"]):
+        bad.append(f"energy parts {[e[k] for k in parts]} do not add up to {e['total']}")
+    lower = lower_bound(s, sc)
+    if lower is None:
+        bad.append("no lower bound for this scene")
+    elif not e["total"] >= lower * (1 - 1e-6):
+        bad.append(f"energy {e['total']:.10g} below the lower bound {lower:.10g}")
+    if sc.is3d:
+        dF = s.get("det_F") or {}
+        if not (dF.get("pointwise_min", -1) > 0 and dF.get("centroid_min", -1) > 0):
+            bad.append(f"det F not positive: {dF}")
     return bad
 
 
 def above_zone(s: dict, sc) -> bool | None:
     """Energy above the closed-form zone's on the segment (None: no closed form for this actuation)."""
-    if not sc.s > sc.s0:
+    if sc.domain.kind != "ribbon" or not sc.s > sc.s0:
         return None
     from nemablend.forms import SphereRibbon
     from nemablend.forms.energies import AREA_PRESERVING, FREE_THICKNESS
 
     rib = SphereRibbon(sc.s0, sc.s, model=AREA_PRESERVING if sc.model == "2d-blended" else FREE_THICKNESS)
-    zone = rib.energy(sc.h)["total"] * float(sc.domain.length) / rib.ell
+    zone = rib.energy(sc.h)["total"] * float(sc.domain.length) * float(sc.domain.width) / rib.ell
     return bool(s["energy"]["total"] > zone * (1 + 1e-6))
 
 
-def sweep(grid: dict, comm=MPI.COMM_WORLD, log=print) -> list[dict]:
+def _solve_mpi(scene: str, sets: list[str], ranks: int) -> dict:
+    """The summary of the CLI's solve on ``ranks`` MPI ranks (a subprocess; raises on no summary)."""
+    cli = Path(sys.executable).parent / "nemablend"
+    with tempfile.TemporaryDirectory(prefix="stress_") as tmp:
+        cmd = ["mpirun", "-n", str(ranks), "--oversubscribe", *(["--allow-run-as-root"] if os.geteuid() == 0 else []),
+               str(cli), "solve", scene, "--json", "--allow-unstable", "--overwrite", "--out", tmp]
+        for kv in sets:
+            cmd += ["--set", kv]
+        # a fresh mpirun: without this process's own MPI environment (a singleton's variables make it refuse)
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_", "HYDRA_"))}
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+        out = p.stdout.strip()
+        try:
+            return json.loads(out[out.index("{"):])
+        except ValueError:
+            summary = Path(tmp) / "summary.json"
+            if summary.exists():
+                return json.loads(summary.read_text())
+            raise RuntimeError(f"rc {p.returncode}, no summary: {(p.stderr + p.stdout).strip()[-300:]}") from None
+
+
+def sweep(grid: list[dict], comm=MPI.COMM_WORLD, log=print, budget_s: float | None = None) -> list[dict]:
+    """Run every block of ``grid`` (:func:`block`) and return one row per run (``budget_s``: after that
+    much wall time the remaining runs are listed as ``skipped``, not started)."""
     from nemablend.solver import scene as scn
     from nemablend.solver.run import solve
 
-    rows = []
-    for model, (s0, s), h, step, start, seed in itertools.product(grid["models"], grid["actuations"], grid["hs"],
-                                                                  grid["steps"], grid["starts"], grid["seeds"]):
-        sets = [f"model={model}", f"s0={s0}", f"s={s}", f"h={h}", f"continuation.step={step}", f"start.kind={start}",
-                f"start.seed={seed}", "domain.cells=[12, 4]", "solver.verbose=false", "solver.recheck=true",
-                "solver.max_it=400", "output.fields=false", "output.png=false"]
-        row = {"model": model, "s0": s0, "s": s, "h": h, "step": step, "start": start, "seed": seed,
-               "region": "heating" if s < s0 else "cooling", "near_-1": min(s0, s) <= -0.9}
-        t0 = time.perf_counter()
-        try:
-            sc = scn.load("ribbon-segment", sets)
-            out = solve(sc, comm=comm).summary
-        except scn.SceneError as err:
-            row.update(outcome="refused", reason=str(err))
-        except Exception as err:  # noqa: BLE001 - a crash is an outcome of the sweep (and a bug to fix)
-            row.update(outcome="crashed", reason=f"{type(err).__name__}: {err}")
-        else:
-            row.update(newton_iterations=out["newton_iterations"]["total"], energy=out["energy"]["total"],
-                       flat=out["flat"])
-            if not out["converged"]:
-                row.update(outcome=f"failed: {classify_failure(out['failure']['reason'])}",
-                           reason=out["failure"]["reason"][:200], step_failed=out["failure"]["step"])
+    rows: list[dict] = []
+    t_start = time.perf_counter()
+    for b in grid:
+        for model, (s0, s), h, step, start, seed, (mesh, msets), ranks in itertools.product(
+                b["models"], b["actuations"], b["hs"], b["steps"], b["starts"], b["seeds"], b["meshes"].items(), b["ranks"]):
+            sets = [f"{k}={v}" for k, v in (("model", model), ("s0", s0), ("s", s), ("h", h)) if v is not None]
+            sets += [f"continuation.step={step}", f"start.kind={start}", f"start.seed={seed}", *msets,
+                     "solver.verbose=false", "solver.recheck=true", "solver.max_it=400", "output.fields=false",
+                     "output.png=false"]
+            row = {"family": b["family"], "scene": b["scene"], "model": model, "s0": s0, "s": s, "h": h, "step": step,
+                   "start": start, "seed": seed, "mesh": mesh, "ranks": ranks}
+            t0 = time.perf_counter()
+            if budget_s is not None and t0 - t_start > budget_s:
+                row.update(outcome="skipped", region=region(row), wall_s=0.0)
+                rows.append(row)
+                continue
+            try:
+                sc = scn.load(b["scene"], sets)
+                row.update(model=sc.model, s0=sc.s0, s=sc.s, h=sc.h)
+                out = solve(sc, comm=comm).summary if ranks == 1 else _solve_mpi(b["scene"], sets, ranks)
+            except scn.SceneError as err:
+                row.update(outcome="refused", reason=str(err))
+            except Exception as err:  # noqa: BLE001 - a crash is an outcome of the sweep (and a bug to fix)
+                row.update(outcome="crashed", reason=f"{type(err).__name__}: {err}"[:300])
             else:
-                bad = checks(out, sc)
-                row.update(outcome="wrong" if bad else ("stable" if out["stable"] else "unstable"),
-                           problems=bad, above_zone=above_zone(out, sc),
-                           recheck=out["recheck"])
-        row["wall_s"] = round(time.perf_counter() - t0, 2)
-        rows.append(row)
-        log(json.dumps(row))
+                row.update(newton_iterations=out["newton_iterations"]["total"], energy=(out["energy"] or {}).get("total"),
+                           flat=out["flat"], dofs=out["dofs"])
+                if not out["converged"]:
+                    row.update(outcome=f"failed: {classify_failure(out['failure']['reason'])}",
+                               reason=out["failure"]["reason"][:200], step_failed=out["failure"]["step"])
+                else:
+                    bad = checks(out, sc)
+                    row.update(outcome="wrong" if bad else ("stable" if out["stable"] else "unstable"),
+                               problems=bad, above_zone=above_zone(out, sc), recheck=out["recheck"],
+                               lower_bound=lower_bound(out, sc))
+                    if sc.is3d:
+                        row["det_F_min"] = (out.get("det_F") or {}).get("pointwise_min")
+            row["region"] = region(row)
+            if ranks > 1:  # the same run on one rank (the product puts it first): same outcome, same energy
+                ref = next((r for r in rows if r["ranks"] == 1 and all(r[k] == row[k] for k in
+                            ("family", "scene", "model", "s0", "s", "h", "step", "start", "seed", "mesh"))), None)
+                same = ref is not None and ref["outcome"] == row["outcome"] and (
+                    ref.get("energy") is None and row.get("energy") is None
+                    or abs(ref["energy"] - row["energy"]) <= 1e-8 * abs(ref["energy"]))
+                row["rank1_energy"] = ref.get("energy") if ref else None
+                if not same and row["outcome"] in ("stable", "unstable"):
+                    row.setdefault("problems", []).append(f"differs from the rank-1 run: {ref and ref['outcome']}, "
+                                                          f"{ref and ref.get('energy')}")
+                    row["outcome"] = "wrong"
+                row["same_as_rank1"] = same
+            row["wall_s"] = round(time.perf_counter() - t0, 2)
+            rows.append(row)
+            log(json.dumps(row, default=str))
     return rows
 
 
+def region(row: dict) -> str:
+    """The actuation's region: cooling (s > s₀) or heating (s < s₀), ``near -1`` when min(s₀, s) ≤ −0.9."""
+    s0, s = row["s0"], row["s"]
+    if s0 is None or s is None:
+        return "?"
+    return ("heating" if s < s0 else "cooling") + (", near -1" if min(s0, s) <= -0.9 else "")
+
+
+def _counts(rows: list[dict], by: tuple[str, ...], classes: list[str]) -> list[str]:
+    lines = [f"| {' | '.join(by)} | runs | " + " | ".join(classes) + " | above zone | wall s |",
+             "|" + "---|" * (len(by) + len(classes) + 3)]
+    keys = sorted({tuple(str(r[k]) for k in by) for r in rows})
+    for key in keys:
+        sel = [r for r in rows if tuple(str(r[k]) for k in by) == key]
+        lines.append(f"| {' | '.join(key)} | {len(sel)} | " + " | ".join(str(sum(r["outcome"] == c for r in sel)) for c in classes)
+                     + f" | {sum(bool(r.get('above_zone')) for r in sel)} | {sum(r['wall_s'] for r in sel):.0f} |")
+    return lines
+
+
 def table(rows: list[dict]) -> str:
+    """Counts of the outcomes by family and model, by region, by h, by mesh, by continuation step and by ranks."""
     classes = sorted({r["outcome"] for r in rows})
-    lines = ["| region | model | " + " | ".join(classes) + " | above zone |", "|---|---|" + "---|" * (len(classes) + 1)]
-    for region in ("cooling", "heating"):
-        for model in sorted({r["model"] for r in rows}):
-            sel = [r for r in rows if r["region"] == region and r["model"] == model]
-            if sel:
-                lines.append(f"| {region} | {model} | " + " | ".join(str(sum(r["outcome"] == c for r in sel)) for c in classes)
-                             + f" | {sum(bool(r.get('above_zone')) for r in sel)} |")
-    lines.append("")
-    lines.append(f"total: {len(rows)} runs; " + ", ".join(f"{c}: {sum(r['outcome'] == c for r in rows)}" for c in classes))
-    return "\n".join(lines) + "\n"
+    out = []
+    for by in (("family", "model"), ("family", "region"), ("family", "h"), ("family", "mesh"), ("family", "step"),
+               ("family", "scene", "ranks")):
+        out += _counts(rows, by, classes) + [""]
+    same = [r for r in rows if r["ranks"] > 1]
+    if same:
+        out.append(f"multi-rank runs with the rank-1 outcome and energy (1e-8): {sum(bool(r.get('same_as_rank1')) for r in same)}"
+                   f" of {len(same)}")
+    out.append(f"total: {len(rows)} runs; " + ", ".join(f"{c}: {sum(r['outcome'] == c for r in rows)}" for c in classes)
+               + f"; wrong answers: {sum(r['outcome'] == 'wrong' for r in rows)}; wall {sum(r['wall_s'] for r in rows):.0f} s")
+    return "\n".join(out) + "\n"
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="the CI-sized subset")
     ap.add_argument("--wide", action="store_true", help="the larger grid (hours)")
+    ap.add_argument("--budget", type=float, default=None, help="wall seconds after which no run is started")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "stress"))
     a = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
-    rows = sweep(QUICK if a.quick else (WIDE if a.wide else FULL), comm, log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None))
+    rows = sweep(QUICK if a.quick else (WIDE if a.wide else FULL), comm,
+                 log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None), budget_s=a.budget)
     if comm.rank == 0:
         text = table(rows)
         print(text)
