@@ -78,6 +78,26 @@ def domain_length(sc: Scene) -> float:
     return float(d.length)
 
 
+def _ribbon_refinement(sc: Scene) -> float:
+    """How much finer than the tuned default a ribbon's mesh must be: max(R_ref/R, √(R_ref/R)), R the
+    radius of the scene's closed-form zone (1 without one), R_ref the one the ribbon defaults were tuned
+    on (the same model at s0 = 1/2 -> s = 1: R_free ≈ 1.906, R_area ≈ 1.861), so exactly 1 there.
+
+    Two length scales: the free edges' layer √(hR) (size ∝ √(hR): the factor √(R_ref/R)) and the
+    curvature (an element subtends the angle it does on the default ribbon at the same h: size ∝ R,
+    the factor R_ref/R); the finer one wins (the curvature for tighter zones). Measured at
+    s0 = -1/2 -> s = 1/2 (R_free ≈ 1.02), h = 0.01: the edge-layer factor alone (10 cells across) leaves
+    the energy 1.1e-5 above the analytic zone's, an admissible competitor; with the curvature's
+    (14 across) it lies 5e-6 below it (docs/stress.md)."""
+    rib = _ribbon(sc)
+    if rib is None:
+        return 1.0
+    from nemablend.forms import SphereRibbon
+
+    k = float(SphereRibbon(0.5, 1.0, model=rib.model).R / rib.R)
+    return max(k, math.sqrt(k))
+
+
 def default_size(sc: Scene) -> float:
     """The in-plane element size of the scene's length-scale rule (docs/scenes.md).
 
@@ -85,19 +105,22 @@ def default_size(sc: Scene) -> float:
     (membrane locking otherwise); R is the sheet's curvature radius, taken as 1 (the width or
     radius) when no closed form gives it. 2D: √(hR)/2 (0.05 at h = 0.01 on the unit disk; the
     ribbon's 2D structured default is the cell rule of :func:`ribbon_cells`); 3D P3 sheets resolve
-    the layer with 0.14 at h = 0.01 on the ribbon (docs/solver3d.md), scaled like √h.
+    the layer with 0.14 at h = 0.01 on the ribbon (docs/solver3d.md), scaled like √h. A ribbon with
+    a closed-form zone divides this by :func:`_ribbon_refinement` (1 on the default ribbon).
     """
     d = sc.domain
     L = d.radius if d.kind in ("disk", "annulus") else 1.0
+    k = 1.0 / _ribbon_refinement(sc) if d.kind == "ribbon" else 1.0
     if sc.is3d:
-        return min(0.14 * math.sqrt(sc.h / 0.01) * L, 0.25 * L)
-    return min(0.5 * math.sqrt(sc.h * L), 0.1 * L)
+        return min(0.14 * math.sqrt(sc.h / 0.01) * k * L, 0.25 * L)
+    return min(0.5 * math.sqrt(sc.h * L) * k, 0.1 * L)
 
 
 def ribbon_cells(sc: Scene, length: float, size: float | None = None) -> tuple[int, int]:
     """Structured cells of a 2D ribbon/rectangle: ``domain.cells``, else from ``size``, else the demo rule
-    (ny = 2·round(4√(0.01/h)) ≥ 4 across the width: 8 at h = 0.01, the mesh whose energy is within ~1e-6
-    of its mesh limit, docs/solver2d.md; nx for square-ish cells, even)."""
+    (ny = 2·round(4√(0.01/h)·f) ≥ 4 across the width, f from :func:`_ribbon_refinement`: 8 at
+    h = 0.01 on the default ribbon, the mesh whose energy is within ~1e-6 of its mesh limit,
+    docs/solver2d.md; nx for square-ish cells, even)."""
     d = sc.domain
     if d.cells is not None:
         return int(d.cells[0]), int(d.cells[1])
@@ -106,7 +129,9 @@ def ribbon_cells(sc: Scene, length: float, size: float | None = None) -> tuple[i
         nx = max(2, int(math.ceil(length / size - 1e-9)))
         nx += nx % 2
         return nx, max(2, int(math.ceil(d.width / size - 1e-9)))
-    ny = max(4, 2 * round(4 * math.sqrt(0.01 / sc.h)))
+    # 1 on the default ribbon (8 cells at h = 0.01), finer for a tighter zone (14 at s0 = -1/2 -> s = 1/2)
+    f = _ribbon_refinement(sc) if d.kind == "ribbon" else 1.0
+    ny = max(4, 2 * round(4 * math.sqrt(0.01 / sc.h) * f))
     return 2 * max(1, round(length * ny / (2 * d.width))), ny
 
 
