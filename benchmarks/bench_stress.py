@@ -284,17 +284,30 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="the CI-sized subset")
     ap.add_argument("--wide", action="store_true", help="the larger grid (hours)")
     ap.add_argument("--budget", type=float, default=None, help="wall seconds after which no run is started")
+    ap.add_argument("--last", type=int, default=None, help="only the last N blocks of the grid (a second process)")
+    ap.add_argument("--merge", nargs="+", default=None, help="no runs: the table of these result .json files together")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "stress"))
     a = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
-    rows = sweep(QUICK if a.quick else (WIDE if a.wide else FULL), comm,
+    grid = QUICK if a.quick else (WIDE if a.wide else FULL)
+    tag = "quick" if a.quick else ("wide" if a.wide else "full")
+    if a.merge:  # the rows that ran (skipped ones are left to the other files)
+        rows = [r for f in a.merge for r in json.loads(Path(f).read_text())["rows"] if r["outcome"] != "skipped"]
+        text = table(rows)
+        print(text)
+        Path(a.out).mkdir(parents=True, exist_ok=True)
+        (Path(a.out) / f"{tag}.json").write_text(json.dumps({"merged": a.merge, "rows": rows}, indent=1, default=str) + "\n")
+        (Path(a.out) / f"{tag}.md").write_text(f"# stress sweep ({tag}, merged from {len(a.merge)} processes)\n\n" + text)
+        return 0
+    if a.last:
+        grid, tag = grid[-a.last:], f"{tag}-last{a.last}"
+    rows = sweep(grid, comm,
                  log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None), budget_s=a.budget)
     if comm.rank == 0:
         text = table(rows)
         print(text)
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
-        tag = "quick" if a.quick else ("wide" if a.wide else "full")
         (out / f"{tag}.json").write_text(json.dumps({"ranks": comm.size, "rows": rows}, indent=1, default=str) + "\n")
         (out / f"{tag}.md").write_text(f"# stress sweep ({tag}, {comm.size} rank(s))\n\n" + text)
     return 0 if not any(r["outcome"] in ("wrong", "crashed") for r in rows) else 1
