@@ -775,15 +775,19 @@ def _cone_diagnostics(sc: Scene, cone, ref_xy: np.ndarray, def_xyz: np.ndarray, 
     return out
 
 
-def recheck(newton, reported_negative: int | None, inertia=None) -> dict:
-    """The final state checked again, independently of the solve's own bookkeeping: the residual
-    re-assembled (at the Newton's tolerance, or its round-off floor 1e3·atol) and the Hessian
-    re-factorised (its negative pivots must be the reported ones)."""
+def recheck(newton, reported_negative: int | None, inertia=None, reported_energy: float | None = None) -> dict:
+    """The final state checked again, independently of the solve's own bookkeeping: the energy
+    re-assembled (the functional the Newton minimised: the last step's reported value to 1e-10
+    relative, round-off being 1e-15), the residual re-assembled (at the Newton's tolerance, or its
+    round-off floor 1e3·atol) and the Hessian re-factorised (its negative pivots must be the reported ones)."""
+    E = newton.energy()
     r = newton.residual_norm()
     neg, null = inertia() if inertia is not None else newton.inertia()
     atol = newton.opts.atol
-    return {"residual": r, "atol": atol, "negative_eigenvalues": neg, "null_pivots": null,
-            "consistent": bool(r <= 1e3 * atol and neg == reported_negative)}
+    e_ok = reported_energy is None or abs(E - reported_energy) <= 1e-10 * max(abs(E), abs(reported_energy), 1e-300)
+    return {"energy": E, "energy_reported": reported_energy, "residual": r, "atol": atol,
+            "negative_eigenvalues": neg, "null_pivots": null,
+            "consistent": bool(e_ok and r <= 1e3 * atol and neg == reported_negative)}
 
 
 def _summary(sc: Scene, comm, *, dofs, timer: Timer, rec: dict, energy: dict | None, constraint: dict | None,
@@ -937,7 +941,8 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
     files: dict = {}
     with timer("output"):
         if sc.solver.recheck and rec["failure"] is None:
-            rec["recheck"] = recheck(P.newton, rec["steps"][-1]["negative_eigenvalues"])
+            rec["recheck"] = recheck(P.newton, rec["steps"][-1]["negative_eigenvalues"],
+                                     reported_energy=rec["steps"][-1].get("solver_energy"))
         en = P.energies()
         cons = P.constraint_residual() if P.constrained else {"l2": P.constraint_residual()["l2"]}
         ref_xy, def_xyz = output.vertex_values(P.y)
@@ -1099,7 +1104,8 @@ def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
         extra["start_sheet2d"] = rec["start_sheet2d"]
     with timer("output"):
         if sc.solver.recheck and rec["failure"] is None:
-            rec["recheck"] = recheck(prob.newton, rec["steps"][-1]["negative_eigenvalues"], prob.inertia)
+            rec["recheck"] = recheck(prob.newton, rec["steps"][-1]["negative_eigenvalues"], prob.inertia,
+                                     reported_energy=rec["steps"][-1].get("solver_energy"))
         ribbon = _ribbon(sc) if sc.output.reference else None
         samples, ends = None, None
         if sc.domain.kind == "ribbon":

@@ -87,7 +87,7 @@ class Solver:
     al_tol: float | None = None  #: constraint tolerance (None: 1e-9 in 2D, 1e-10 in 3D)
     inexact_rtol: float = 0.0  #: 2D AL: > 0 loosens the inner Newton while the constraint is far off
     verbose: bool = True  #: one progress line per Newton iteration on rank 0
-    recheck: bool = False  #: re-assemble the final residual and re-factorise the Hessian (an independent recount of the certificate)
+    recheck: bool = False  #: re-assemble the final energy and residual and re-factorise the Hessian (an independent recount of the certificate)
 
 
 @dataclasses.dataclass
