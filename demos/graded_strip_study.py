@@ -29,12 +29,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from nemablend.forms.graded import GradedStrip
+from nemablend.forms.graded import SCENES as STRIPS
 from nemablend.solver import hstudy, scene
 from nemablend.solver.mpiutils import print0
-
-STRIPS = {"graded-strip": GradedStrip("across", s0=-0.5, b=1.0), "graded-strip-along": GradedStrip("along", s0=1.0, b=1.0)}
-
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Patterned activation: the 3D slab against the two free-thickness "

@@ -133,10 +133,6 @@ class GradedStrip:
                 "s_range": [float(self.s(0.0)), float(self.s(self.length))],
                 "J_range": [float(self.J(0.0)), float(self.J(self.length))]}
 
-    def scene(self, h: float = 0.05, model: str = "3d") -> dict:
-        """The scene (as TOML data) of this strip: flat start without perturbation (the flat optimum is
-        mirror-symmetric), two 3D layers (a mesh symmetric about the mid-plane)."""
-        return {"name": f"graded-strip-{self.kind}", "model": model, "h": h, "s0": self.s0, "s": self.s_expression(),
-                "domain": {"kind": "rectangle", "length": self.length, "width": self.width},
-                "director": {"kind": "uniform", "angle_deg": self.angle_deg},
-                "discretisation": {"layers": 2}, "start": {"kind": "flat", "perturbation": 0.0}}
+
+#: the built-in scenes of these strips (solver/scenes/graded-strip*.toml hold the same values; tests/test_graded.py checks it)
+SCENES = {"graded-strip": GradedStrip("across", s0=-0.5, b=1.0), "graded-strip-along": GradedStrip("along", s0=1.0, b=1.0)}

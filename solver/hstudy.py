@@ -35,7 +35,7 @@ from mpi4py import MPI
 
 from nemablend.solver.errors import UserError
 from nemablend.solver.mpiutils import collective, print0
-from nemablend.solver.scene import Scene, SceneError, validate
+from nemablend.solver.scene import Scene, validate
 from nemablend.solver.study import PointStore, fit_slope, markdown_table
 
 MODELS = ("3d", "2d-blended-free", "2d-blended-free-relaxed", "2d-blended")
@@ -318,4 +318,4 @@ def main(a, comm=MPI.COMM_WORLD) -> int:
     return 0 if all(r["converged"] for r in res["points"]) else 1
 
 
-__all__ = ["SceneStudy", "MODELS", "plan", "point_scene", "run_study", "analyse", "stretching_bound", "SceneError"]
+__all__ = ["SceneStudy", "MODELS", "plan", "point_scene", "run_study", "analyse", "stretching_bound"]

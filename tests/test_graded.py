@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from nemablend.forms.energies import C_free
-from nemablend.forms.graded import GradedStrip
+from nemablend.forms.graded import SCENES
 
-STRIPS = {"across": GradedStrip("across", s0=-0.5, b=1.0), "along": GradedStrip("along", s0=1.0, b=1.0)}
+STRIPS = {"across": SCENES["graded-strip"], "along": SCENES["graded-strip-along"]}
 
 
 @pytest.mark.parametrize("kind", sorted(STRIPS))
@@ -72,7 +72,7 @@ def test_scene_files_are_the_closed_forms():
     from nemablend.solver import scene as scn
 
     x = np.linspace(0, 1, 50)
-    for name, g in (("graded-strip", STRIPS["across"]), ("graded-strip-along", STRIPS["along"])):
+    for name, g in SCENES.items():
         sc = scn.load(name)
         assert sc.s0 == g.s0 and sc.director.kind == "uniform" and sc.director.angle_deg == g.angle_deg
         np.testing.assert_allclose(parse_field(sc.s, name="s").numpy(x, 0 * x), g.s(x), rtol=1e-14)
