@@ -43,7 +43,7 @@ import ufl
 from petsc4py import PETSc
 
 from nemablend import compat
-from nemablend.solver.mpiutils import assemble_scalar, print0
+from nemablend.solver.mpiutils import assemble_scalar, poll_interrupts, polled_interrupts, print0
 
 #: PETSc options for the factorisation (a named dict; every problem gets its own prefix)
 MUMPS_LDLT: dict[str, object] = {
@@ -419,7 +419,14 @@ class InertiaNewton:
 
     # ------------------------------------------------------------------ the iteration
     def solve(self, label: str = "") -> NewtonResult:
-        """Minimise; raise :class:`NewtonError` (u = last accepted iterate) if it fails."""
+        """Minimise; raise :class:`NewtonError` (u = last accepted iterate) if it fails.
+
+        A SIGINT or SIGTERM is acted on at the start of the next iteration, on every rank together.
+        """
+        with polled_interrupts():
+            return self._solve(label)
+
+    def _solve(self, label: str) -> NewtonResult:
         o = self.opts
         t_start = time.perf_counter()
         compat.set_bc(self.x, self.bcs)
@@ -449,6 +456,7 @@ class InertiaNewton:
                         continue
                 converged, reason = True, reason if done else "residual"
                 break
+            poll_interrupts(self.comm)
             it += 1
             t = time.perf_counter()
             self._hessian()

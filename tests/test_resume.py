@@ -8,8 +8,11 @@ the same parameter values (the step size is saved), so serially the energies agr
 (measured: 0 difference); resuming on another number of ranks than the interrupted run changes only
 the order of floating-point sums (~1e-14 relative after a converged Newton).
 
-The scene: the flat-start continuation of a 1 × 1 ribbon segment, 6 × 4 cells, s 0.5 → 1 in 4
-steps (7 s serially); the 3D one a P2 slab of the same segment at h = 0.05 (729 dofs, 4 steps, 7 s).
+The scene: the flat-start continuation of a 1 × 1 ribbon segment, 12 × 6 cells, s 0.5 → 1 in 8
+steps (11 s on 2 ranks, 9 s of it after the first saved step: Open MPI sends its SIGTERM only
+``odls_base_sigkill_timeout`` seconds, 1 by default, after ``mpirun`` got one, and a shorter run
+ended before that on a quiet machine); the 3D one a P2 slab of the same segment at h = 0.05 (729
+dofs, 4 steps, 7 s).
 """
 from __future__ import annotations
 
@@ -28,7 +31,8 @@ import pytest
 from helpers import clean_env, mpirun_prefix
 
 NEMABLEND = [sys.executable, "-m", "nemablend.solver.cli"]
-SCENE_2D = ["ribbon-segment", "--set", "start.kind=flat", "--set", "domain.length=1.0", "--set", "domain.cells=[6,4]"]
+SCENE_2D = ["ribbon-segment", "--set", "start.kind=flat", "--set", "domain.length=1.0", "--set", "domain.cells=[12,6]",
+            "--set", "continuation.step=0.0625"]
 SCENE_3D = ["ribbon-segment", "--set", "model=3d", "--set", "start.kind=flat", "--set", "domain.length=1.0",
             "--set", "h=0.05", "--set", "domain.size=0.25", "--set", "discretisation.degree=2"]
 RTOL = 1e-10
@@ -48,14 +52,13 @@ def _summary(out: Path) -> dict:
 def _interrupt(args: list[str], out: Path, sig: int, nprocs: int = 1) -> tuple[int, str]:
     """Start a solve, send ``sig`` as soon as its first last good state is on disk; (exit code, stderr).
 
-    Under mpirun the ranks get 3 s between Open MPI 4's SIGTERM and its SIGKILL instead of the default 1 s
-    (docs/scenes.md): on this shared 2-core machine the default second was missed twice in ~20 runs.
+    Under mpirun with Open MPI's default timing (docs/scenes.md): the SIGTERM reaches the ranks 1 s after
+    mpirun got it and the SIGKILL 1 s later; the ranks stop together at their next Newton iteration.
     """
     cmd = [*NEMABLEND, "solve", *args, "--quiet", "--out", str(out)]
     env = clean_env()
     if nprocs > 1:
         cmd = mpirun_prefix(nprocs) + cmd
-        env["OMPI_MCA_odls_base_sigkill_timeout"] = "3"
     err = out.parent / f"{out.name}.stderr"
     with open(err, "w") as fh:
         # SIGINT at its default in the child: a test run in the background of a shell inherits it ignored
