@@ -159,8 +159,9 @@ def _world_rank(pid: int) -> int | None:
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds the ranks through /proc")
 def test_sigterm_of_rank_0_alone_does_not_hang(tmp_path: Path):
-    """Only rank 0 gets the signal, rank 1 goes on into the next collective call: rank 0 writes the
-    summary (no communication), waits NEMABLEND_SYNC_TIMEOUT = 3 s for rank 1 and aborts the job with 143."""
+    """Only rank 0 gets the signal: it is held until the next Newton iteration, where both ranks learn of
+    it and stop; rank 0 writes the summary and the job ends with 143 (were rank 1 blocked elsewhere,
+    rank 0 would abort it after NEMABLEND_SYNC_TIMEOUT = 3 s)."""
     out = tmp_path / "run"
     env = {**clean_env(), "NEMABLEND_SYNC_TIMEOUT": "3"}
     cmd = mpirun_prefix(2) + [*NEMABLEND, "solve", *SCENE_2D, "--quiet", "--out", str(out)]
