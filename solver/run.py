@@ -787,6 +787,8 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
                 msc = ribbon.dilation ** 2  # free-thickness: C_free = rho^(1/6) C0
                 eg = egregium_norms(P, ribbon.lambda1, exclude_top=(0.0, 0.1), metric_scale=msc)
                 extra["theorema_egregium"] = {"all": eg[0.0], "y<0.9": eg[0.1]}
+        if converged and P.bending and _heated_ribbon(sc):
+            extra["interior_geometry"] = _heated_ribbon_geometry(sc, P)
         if outdir is not None:
             output.write_midsurface_csv(outdir, ref_xy, def_xyz, comm=comm, gathered=True)
             files["midsurface"] = "midsurface.csv"
@@ -819,6 +821,34 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
         output.write_summary(outdir, summary, comm=comm)
     P.destroy()
     return Result(summary, outdir)
+
+
+#: margin of the heated ribbon's interior box from every edge (the free edges relax over √(hR) ≈ 0.15
+#: at h = 0.01, R = |K|^(-1/2) ≈ 2.3; the director is singular at the top edge)
+HEATED_MARGIN = 0.2
+
+
+def _heated_ribbon(sc: Scene) -> bool:
+    """The ribbon's director with a uniform s < s0: a target metric with K < 0 (no closed-form shape)."""
+    return (sc.domain.kind == "ribbon" and sc.director.kind == "ribbon" and sc.uniform_activation
+            and float(sc.s) < sc.s0)
+
+
+def _heated_ribbon_geometry(sc: Scene, P) -> dict:
+    """:func:`~nemablend.solver.sheet2d.interior_geometry` in the box ``HEATED_MARGIN`` inside the
+    edges, with the reduced theory's predictions beside it (docs/theory.md, the heated ribbon)."""
+    from nemablend.forms.energies import lambda1, rho
+    from nemablend.solver.sheet2d import interior_geometry
+
+    free = sc.model not in ("2d-blended", "2d-stretch")
+    msc = float(rho(sc.s0, sc.s)) ** (1 / 6) if free else 1.0  # C_free = rho^(1/6) C0
+    lam1 = float(lambda1(sc.s0, sc.s))
+    m, L = HEATED_MARGIN, domain_length(sc)
+    out = interior_geometry(P, lam1, (m, L - m, m, sc.domain.width - m), metric_scale=msc)
+    s = float(sc.s)
+    out["prediction"] = {"K": (lam1 ** 2 - lam1 ** -2) / msc, "H": 0.0,
+                         "sin2_2phi": 1.0 if s > 0 else (0.0 if s < 0 else None)}
+    return out
 
 
 def _annulus_K_integral(sc: Scene, P) -> float:

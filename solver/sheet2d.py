@@ -678,6 +678,44 @@ def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float | Sequence[flo
     return out[exclude_top] if np.isscalar(exclude_top) else out
 
 
+def interior_geometry(P: Sheet2D, lambda1: float | None, box: tuple[float, float, float, float],
+                      metric_scale: float = 1.0) -> dict:
+    """Curvature and director angle of the solution in the box ``(x0, x1, y0, y1)`` of the reference,
+    against what the reduced theory asks of a sheet whose target metric is reached: Gauss's K of that
+    metric (the theorema egregium of the director, :func:`forms.sheet.theorema_egregium_K`, divided by
+    ``metric_scale``; ``lambda1`` None: no target K), and, where K < 0, the bending optimum's angle (docs/theory.md: ``f3 = A H² + B K
+    − c s (H² − K) sin²2φ``, so sin²2φ = 1 for s > 0, 0 for s < 0) and H = 0.
+
+    Returns the box's area; the means of K_h and of the target K; ``K_l2_relative`` =
+    ‖K_h − K‖/‖K‖; ``H_rms``; ``sin2_2phi_mean`` (the area mean of sin²2φ, φ the angle of n to the
+    first principal direction); ``phi_within_10deg_of_45`` (the area fraction with |φ − 45°| < 10°).
+    One compiled form (:func:`mpiutils.assemble_scalars`).
+    """
+    x0, x1, y0, y1 = box
+    f = field_expressions(P, lambda1, metric_scale)
+    X = P.x
+    chi = ufl.conditional(ufl.And(ufl.And(ufl.gt(X[0], x0), ufl.lt(X[0], x1)),
+                                  ufl.And(ufl.gt(X[1], y0), ufl.lt(X[1], y1))), 1.0, 0.0)
+    Kh, H, phi = f["K"], f["H"], f["phi"]
+    near = ufl.conditional(ufl.lt(abs(phi - np.pi / 4), np.pi / 18), 1.0, 0.0)
+    gs = [chi, chi * Kh, chi * H ** 2, chi * ufl.sin(2 * phi) ** 2, chi * near]
+    if lambda1 is not None:
+        Kt = f["K_egregium"]
+        gs += [chi * Kt, chi * (Kh - Kt) ** 2, chi * Kt ** 2]
+    vals = assemble_scalars(P.msh, gs, P.dx, P.comm)
+    area, kh, h2, s2, nr = vals[:5]
+    if area <= 0:
+        raise Sheet2DError(f"the box {box} holds no quadrature point of the mesh")
+    out = {"box": [float(v) for v in box], "area": float(area), "K_h_mean": float(kh / area),
+           "K_target_mean": None, "K_l2_relative": None, "H_rms": float(np.sqrt(h2 / area)),
+           "sin2_2phi_mean": float(s2 / area), "phi_within_10deg_of_45": float(nr / area)}
+    if lambda1 is not None:
+        kt, dk2, kt2 = vals[5:]
+        out["K_target_mean"] = float(kt / area)
+        out["K_l2_relative"] = float(np.sqrt(dk2 / kt2)) if kt2 > 0 else None
+    return out
+
+
 def flat_subspace_bc(P: "Sheet2D"):
     """Dirichlet data y₃ = 0 on every y₃ dof of ``P``: the flat subspace (append to ``P.bcs`` before the first solve).
 
