@@ -149,7 +149,6 @@ def edge_coefficients(size: float = 0.25, h: float = 0.1, degree: int = 2) -> di
         p = AreaSlabProblem(md, th, AreaSlabOptions(s0=0.5, s=1.0, h=h, degree=degree, quadrature=None, verbose=False,
                                                     prefix=f"edge{int(L)}{int(100 * th)}_"))
         p.start_flat()
-        p.mu.x.array[:] = 0.0
         st = p.continuation_s(1.0, step=0.25)
         E = p.energy()
         out["runs"].append({"L": L, "theta": th, "energy": E, "coef_per_area_h2": (E - h * f1p * L) / h ** 2,

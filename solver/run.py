@@ -270,6 +270,7 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
     """The 3D slab of a scene (mesh in the scaled thickness coordinate) with its support."""
     from nemablend import meshes
     from nemablend.solver.slab3d import SlabOptions, SlabProblem
+    from nemablend.solver.slab3d_area import AreaSlabOptions, AreaSlabProblem
 
     q, st = sc.discretisation, sc.start
     kw = {}
@@ -279,7 +280,8 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
         kw["perturbation"] = st.perturbation
     if st.seed is not None:
         kw["seed"] = st.seed
-    opts = SlabOptions(s0=sc.s0, s=sc.s if sc.uniform_activation else sc.s0, h=sc.h, degree=q.degree or 3,
+    area = sc.model == "3d-area"  # the paper's hypothesis det C_mid = 1 on the mid-surface as well
+    opts = (AreaSlabOptions if area else SlabOptions)(s0=sc.s0, s=sc.s if sc.uniform_activation else sc.s0, h=sc.h, degree=q.degree or 3,
                        kappa=q.kappa, quadrature=q.quadrature, verbose=sc.solver.verbose,
                        newton_max_it=min(sc.solver.max_it, 300) if sc.solver.max_it else 300, prefix=prefix, **kw)
     t0 = time.perf_counter()
@@ -287,7 +289,7 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
     md = meshes.slab_3d(triangulation(sc, comm, size), layers=q.layers, h=1.0, comm=comm)
     tm = time.perf_counter() - t0
     director = "ribbon" if sc.director.kind == "ribbon" else director_factory(sc, comm)
-    prob = SlabProblem(md, director, opts, activation=activation_factory(sc))
+    prob = (AreaSlabProblem if area else SlabProblem)(md, director, opts, activation=activation_factory(sc))
     prob.timer.phases["mesh"] = tm
     prob.size = size
     return prob
@@ -299,6 +301,8 @@ def _start_kind(sc: Scene) -> str:
         return sc.start.kind
     if sc.model == "3d":
         return "lift2d" if sc.domain.kind == "ribbon" and sc.uniform_activation and sc.s > sc.s0 else "flat"
+    if sc.model == "3d-area":
+        return "flat"
     return "sphere" if _ribbon(sc) is not None else "flat"
 
 
@@ -932,6 +936,7 @@ def _check_activation(sc: Scene, msh) -> None:
 
 def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
     from nemablend.forms import SphereRibbon
+    from nemablend.forms.energies import FREE_THICKNESS
     from nemablend.solver import output
 
     timer = Timer()
@@ -964,6 +969,8 @@ def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
                 "where": "max at the cell centroids (the discrete constraint); L2 of det F - 1 over the slab "
                          "(pointwise, a discretisation error)"}
         extra.update({"det_F": d["det_F"], "support_reaction_max": d["support_reaction_max"]})
+        if "mid_constraint" in d:  # 3d-area: det C_mid = 1 (facet means, the discrete constraint) and the area
+            extra["mid_constraint"] = d["mid_constraint"]
         if samples is not None:
             extra["thickness_profiles"] = d["thickness_profiles"]
         reference = None
@@ -973,8 +980,11 @@ def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
             energy["free_body_minimum"] = 3 * float(rho(sc.s0, sc.s)) ** (-1 / 3) * prob.vol
         if ribbon is not None:
             R = shape["midsurface"].get("sphere_radius")
-            reference = {"R_area_preserving": SphereRibbon(sc.s0, sc.s).R, "R_free_thickness": ribbon.R,
-                         "ell": ribbon.ell, "radius_error_vs_free_thickness": (R / ribbon.R - 1) if R else None,
+            free = SphereRibbon(sc.s0, sc.s, model=FREE_THICKNESS)
+            reference = {"R_area_preserving": SphereRibbon(sc.s0, sc.s).R, "R_free_thickness": free.R,
+                         "ell": ribbon.ell,
+                         f"radius_error_vs_{'area_preserving' if sc.model == '3d-area' else 'free_thickness'}":
+                             (R / ribbon.R - 1) if R else None,
                          "note": "h -> 0 limits; at finite h the radius is larger (docs/solver3d.md)"}
         if outdir is not None:
             output.write_midsurface_csv(outdir, ref_xy, def_xyz, comm=comm, gathered=True)

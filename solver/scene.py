@@ -23,7 +23,8 @@ from typing import Any
 
 #: the models a scene can ask for (docs/scenes.md): the 3D slab, the paper's area-preserving 2D model,
 #: the free-thickness 2D model (with the fibre-normal ∇J term, or ``-relaxed`` with the fibre tilt
-#: minimised out, docs/theory.md), their stretching-only parts; ``3d-area`` runs from its benchmark only
+#: minimised out, docs/theory.md), their stretching-only parts, and the 3D slab with the paper's
+#: area-preserving mid-surface (``3d-area``, docs/slab3d_area.md)
 MODELS = ("3d", "2d-blended", "2d-blended-free", "2d-stretch", "2d-stretch-free", "2d-blended-free-relaxed", "3d-area")
 DOMAINS = ("ribbon", "rectangle", "disk", "annulus", "file")
 DIRECTORS = ("ribbon", "uniform", "defect", "angle", "data")
@@ -366,8 +367,11 @@ def validate(sc: Scene) -> Scene:
     _string("output.color", o.color)
     _bool("output.reference", o.reference)
     if sc.model == "3d-area":
-        _fail("model", sc.model, "the area-preserving 3D slab runs from its benchmark only; a scene solves "
-              "3d, 2d-blended, 2d-blended-free, 2d-stretch, 2d-stretch-free")
+        if q.layers % 2:
+            _fail("discretisation.layers", q.layers, "model 3d-area constrains the mid-surface, a plane of element "
+                  "faces: give an even number of layers (2)")
+        if st.kind not in ("auto", "flat"):
+            _fail("start.kind", st.kind, "model 3d-area starts flat (auto or flat)")
     if sc.is3d and d.kind == "ribbon" and d.cells is not None:
         _fail("domain.cells", d.cells, "3D slabs are sized by domain.size (structured prisms split into tetrahedra)")
     return sc

@@ -82,10 +82,10 @@ class AreaSlabProblem(SlabProblem):
         opts: :class:`AreaSlabOptions`.
     """
 
-    def __init__(self, md, director="ribbon", opts: AreaSlabOptions | None = None) -> None:
+    def __init__(self, md, director="ribbon", opts: AreaSlabOptions | None = None, activation=None) -> None:
         if "mid" not in md.names:
             raise SlabError("the area-preserving slab needs a mid-surface facet plane: use an even number of layers")
-        super().__init__(md, director, opts or AreaSlabOptions())
+        super().__init__(md, director, opts or AreaSlabOptions(), activation=activation)
 
     def _setup(self, director) -> None:
         super()._setup(director)  # builds the bulk forms and a Newton on them (replaced below)
@@ -175,6 +175,11 @@ class AreaSlabProblem(SlabProblem):
             return super().inertia(kappa_factor)
         finally:
             self.kappa_mid.value = k0
+
+    def start_flat(self) -> None:
+        """The slab's flat start at s = s₀, where the stress-free reference has no surface tension: μ = 0."""
+        super().start_flat()
+        self.mu.x.array[:] = 0.0
 
     def start_from_sheet(self, y2d, s=None) -> dict:
         """The base lift (thickness stretch 1/|a|), then the constrained homogeneous multipliers."""

@@ -69,7 +69,6 @@ def _patch(comm, prefix):
     prob = AreaSlabProblem(_slab(comm=comm), THETA, AreaSlabOptions(s0=S0, s=S, h=h, degree=2, quadrature=2, verbose=False,
                                                                       prefix=prefix))
     prob.start_flat()
-    prob.mu.x.array[:] = 0.0  # the stress-free reference at s = s0 has no surface tension
     steps = prob.continuation_s(S, step=0.25)
     return prob, steps
 
@@ -117,3 +116,34 @@ def test_patch_uniform_director_constrained_free_body():
         assert abs(ref.energy() - E) < 1e-8 * E
         ref.destroy()
     prob.destroy()
+
+
+def test_scene_model_3d_area_is_the_constrained_patch(tmp_path):
+    """``model = "3d-area"`` through the one solve path: the same patch (rectangle 1 × 1, uniform
+    director θ = 0.3, P2, q = 2, size 0.25, 2 layers, h = 0.1, flat start, steps of 0.25) must land
+    between the same closed-form bounds with the edge coefficient of docs/slab3d_area.md, and its
+    summary must report both constraints; odd layers and a non-flat start are refused before any mesh."""
+    import json
+
+    from nemablend.solver import scene as scn
+    from nemablend.solver.run import solve
+
+    h = 0.1
+    sets = ["model=3d-area", f"h={h}", f"s0={S0}", f"s={S}", "domain.kind=rectangle", "domain.length=1.0",
+            "domain.width=1.0", "domain.size=0.25", "director.kind=uniform", f"director.angle_deg={np.degrees(THETA)}",
+            "discretisation.degree=2", "discretisation.quadrature=2", "discretisation.layers=2",
+            "continuation.step=0.25", "output.fields=false", "output.png=false"]
+    res = solve(scn.load("graded-strip", sets), tmp_path / "run")
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["model"] == "3d-area" and s["converged"] and s["stable"] and s["negative_eigenvalues"] == 0
+    E = res.summary["energy"]["total"]
+    f1p = float(min_stretching_density(S0, S, AREA_PRESERVING))
+    f1f = float(min_stretching_density(S0, S, FREE_THICKNESS))
+    assert h * f1f + 3e-4 < E < h * f1p - 2e-4, (h * f1f, E, h * f1p)
+    assert -0.06 < (E - h * f1p) / h ** 2 < -0.04  # -0.0500 directly (docs/slab3d_area.md), -0.05004 here
+    mid = s["mid_constraint"]
+    assert mid["facet_mean_max"] <= 1e-10 and abs(mid["area_ratio"] - 1.0) < 1e-8
+    assert s["constraint_residual"]["max"] <= 1e-10
+    for bad, key in ((["discretisation.layers=1"], "discretisation.layers"), (["start.kind=sphere"], "start.kind")):
+        with pytest.raises(scn.SceneError, match=key):
+            scn.load("graded-strip", sets + bad)
