@@ -27,8 +27,8 @@ Interrupts
 :func:`interrupt_signals` makes SIGINT and SIGTERM raise :class:`Interrupted` (a
 ``KeyboardInterrupt``) on the main thread while a solve runs; :func:`deferred_interrupts` holds a
 signal back until a block that must not be cut (the summary of an interrupt) is complete, and
-:func:`polled_interrupts` until every rank reaches the same :func:`poll_interrupts` (once per Newton
-iteration), so that all ranks stop together at a point where none waits for another. What an
+:func:`poll_interrupts` (once per Newton iteration, inside such a block) stops all ranks together
+at a point where none waits for another. What an
 interrupted solve writes uses no communication (every rank knows the converged steps), so it is
 written even when only some ranks got the signal; :func:`run_main` then ends the job as for any
 failure (every rank exits with 130 or 143, or the interrupted rank aborts the job after
@@ -154,36 +154,15 @@ class Timer:
 # --------------------------------------------------------------------------------------------
 
 _defer_depth = 0  # > 0: inside deferred_interrupts
-_poll_depth = 0  # > 0: inside polled_interrupts
-_pending_signal: int | None = None  # a signal that arrived while deferred or polled
+_pending_signal: int | None = None  # a signal that arrived while deferred
 
 
 def _on_signal(signum: int, frame) -> None:  # noqa: ARG001 - the signal module's signature
     global _pending_signal
-    if _defer_depth > 0 or _poll_depth > 0:
+    if _defer_depth > 0:
         _pending_signal = signum
         return
     raise Interrupted(signum)
-
-
-@contextmanager
-def polled_interrupts() -> Iterator[None]:
-    """Inside the block a signal is held until :func:`poll_interrupts` raises it on every rank at once.
-
-    For loops of collective calls (the Newton iterations): a rank that raised at once while another
-    waits in a reduction would leave that rank blocked, and the summary unwritten if it is rank 0
-    (a Python signal handler runs only between calls into C). A signal still held when the block
-    ends is raised there. Nestable.
-    """
-    global _poll_depth, _pending_signal
-    _poll_depth += 1
-    try:
-        yield
-    finally:
-        _poll_depth -= 1
-        if _poll_depth == 0 and _defer_depth == 0 and _pending_signal is not None:
-            signum, _pending_signal = _pending_signal, None
-            raise Interrupted(signum)
 
 
 def poll_interrupts(comm) -> None:
@@ -225,10 +204,13 @@ def interrupt_signals() -> Iterator[None]:
 
 @contextmanager
 def deferred_interrupts() -> Iterator[None]:
-    """A signal that arrives during the block is raised (as :class:`Interrupted`) when the block ends.
+    """A signal that arrives during the block is raised (as :class:`Interrupted`) when the block ends,
+    or earlier, on every rank together, by :func:`poll_interrupts`.
 
     For blocks that must complete on every rank once started: a set of files that belong together,
-    or collective calls (an interrupt inside one would leave the other ranks waiting). Nestable.
+    or collective calls (an interrupt inside one would leave the other ranks waiting; a Python signal
+    handler runs only between calls into C, so a rank blocked in a reduction would not even see it).
+    Loops of collective calls (the Newton iterations) poll at a point every rank reaches. Nestable.
     """
     global _defer_depth, _pending_signal
     _defer_depth += 1
@@ -236,7 +218,7 @@ def deferred_interrupts() -> Iterator[None]:
         yield
     finally:
         _defer_depth -= 1
-        if _defer_depth == 0 and _poll_depth == 0 and _pending_signal is not None:
+        if _defer_depth == 0 and _pending_signal is not None:
             signum, _pending_signal = _pending_signal, None
             raise Interrupted(signum)
 

@@ -43,7 +43,7 @@ import ufl
 from petsc4py import PETSc
 
 from nemablend import compat
-from nemablend.solver.mpiutils import assemble_scalar, poll_interrupts, polled_interrupts, print0
+from nemablend.solver.mpiutils import assemble_scalar, deferred_interrupts, poll_interrupts, print0
 
 #: PETSc options for the factorisation (a named dict; every problem gets its own prefix)
 MUMPS_LDLT: dict[str, object] = {
@@ -423,7 +423,7 @@ class InertiaNewton:
 
         A SIGINT or SIGTERM is acted on at the start of the next iteration, on every rank together.
         """
-        with polled_interrupts():
+        with deferred_interrupts():
             return self._solve(label)
 
     def _solve(self, label: str) -> NewtonResult:
