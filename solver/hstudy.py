@@ -210,7 +210,14 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
             if eb.get("area"):  # a disk's mesh is a polygon: its own area (an O(size²) smaller one) rescales F₁
                 F1, A = F1 * eb["area"] / A, eb["area"]
             E = float(s["energy"]["total"])
-            row.update({"E": E, "E_per_area": E / A, "F1": F1, "A": A, "c3": (E - sc.h * F1) / (sc.h ** 3 * A)})
+            row.update({"E": E, "E_per_area": E / A, "F1": F1, "A": A, "excess_per_area": (E - sc.h * F1) / A,
+                        "c3": (E - sc.h * F1) / (sc.h ** 3 * A)})
+        g = (s or {}).get("interior_geometry") if row["converged"] else None
+        if g:  # the heated ribbon's K < 0 diagnostics (run._heated_ribbon_geometry)
+            Kt = g.get("K_target_mean")
+            row.update({"K_ratio": g["K_h_mean"] / Kt if Kt else None, "K_l2_relative": g.get("K_l2_relative"),
+                        "H_rms_over_sqrt_minus_K": g["H_rms"] / math.sqrt(-Kt) if Kt and Kt < 0 else None,
+                        "sin2_2phi": g["sin2_2phi_mean"], "phi_near_45": g["phi_within_10deg_of_45"]})
         rows.append(row)
     finest = min(cfg.levels)
     by = {(r["model"], r["h"], r["level"]): r for r in rows}
@@ -227,8 +234,15 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
     for m in {g["model"] for g in gaps}:
         g = [x for x in gaps if x["model"] == m]
         fits[m] = fit_slope([x["h"] for x in g], [x["gap_per_area"] for x in g], finest=3)
+    # E − hF₁ ≈ C h^p: p = 3 where the stretching-optimal metric is reached with bounded bending;
+    # fitted over the finest three h of the curved (not flat) points of each model
+    excess = {}
+    for m in cfg.models:
+        r = [x for x in rows if x["model"] == m and x["level"] == finest and "c3" in x and not x.get("flat")]
+        if len(r) >= 2:
+            excess[m] = fit_slope([x["h"] for x in r], [x["excess_per_area"] for x in r], finest=3)
     res = {"scene": base.to_dict(), "config": dataclasses.asdict(cfg), "points": rows, "gaps": gaps,
-           "gap_rates": fits, "predictions": predictions or {}}
+           "gap_rates": fits, "excess_rates": excess, "predictions": predictions or {}}
     res = json.loads(json.dumps(res, default=lambda o: list(o) if isinstance(o, (tuple, set)) else str(o)))
     _write(out, base, cfg, res)
     return res
@@ -241,6 +255,17 @@ def _write(out: Path, base: Scene, cfg: SceneStudy, res: dict) -> None:
     text = [f"# h-study of the scene `{base.name}`\n",
             "c3 = (E − h F₁)/(h³ A): the O(h³) coefficient of the energy per area (F₁ = ∫ f₁,min dA of the model's family).\n",
             "## Points\n", markdown_table(res["points"], cols, fmt="{:.8g}")]
+    if res.get("excess_rates"):
+        text += ["fitted rates of the excess over the stretching bound ((E − h F₁)/A ≈ C h^p, finest level, the "
+                 "thinnest three curved points): " + ", ".join(f"{m}: p = {f['slope']:.2f}" for m, f in
+                                                               sorted(res["excess_rates"].items())) + "\n"]
+    geo = [r for r in res["points"] if "sin2_2phi" in r]
+    if geo:
+        text += ["## Interior geometry (a box 0.2 inside the edges)\n",
+                 "K_ratio = mean K_h / K of the stretching-optimal metric; H_rms/√(−K); sin²2φ and the area "
+                 "fraction with |φ − 45°| < 10° (φ: the director's angle to the principal directions).\n",
+                 markdown_table(geo, ["model", "h", "level", "flat", "K_ratio", "K_l2_relative",
+                                      "H_rms_over_sqrt_minus_K", "sin2_2phi", "phi_near_45"], fmt="{:.4g}")]
     if res["predictions"]:
         text += ["## Predictions (h → 0)\n",
                  markdown_table([{"model": k, "c3": v} for k, v in res["predictions"].items()], ["model", "c3"])]

@@ -61,3 +61,38 @@ def test_points_are_resumable(tmp_path):
         run_points(["a", "bad"], solve, store, log=lambda s: None)
     assert calls == ["a", "bad", "bad"]  # "a" was skipped
     assert "| a |" in markdown_table([{"k": "a", "v": 1.0}], ["k", "v"])
+
+
+def test_scene_study_analysis_of_synthetic_points(tmp_path):
+    """The scene study's analysis (solver.hstudy.analyse) on stored points whose energies are made
+    from the stretching bound: E = h F₁ + C h^p A, with p = 3 for one model and p = 2 for the other
+    (an unrealised metric) and a flat point that the excess fit must leave out. The fitted exponents
+    must be p, the c₃ column C h^(p−3), and the interior-geometry rows the stored ratios."""
+    from nemablend.solver import hstudy
+    from nemablend.solver import scene as scn
+
+    base = scn.load("ribbon-heated")
+    cfg = hstudy.SceneStudy(hs=(0.04, 0.02, 0.01, 0.005), models=("2d-blended-free", "2d-blended"), levels=(1.0,))
+    pts = hstudy.plan(base, cfg)
+    store = PointStore(tmp_path)
+    C, p_of = 0.7, {"2d-blended-free": 3, "2d-blended": 2}
+    for key, sc in pts.items():
+        F1, A = hstudy.stretching_bound(sc)
+        flat = sc.h == 0.04
+        E = sc.h * F1 + C * sc.h ** p_of[sc.model] * A * (50 if flat else 1)
+        geo = {"K_h_mean": -0.1 * (1 - sc.h), "K_target_mean": -0.2, "K_l2_relative": sc.h, "H_rms": 0.02,
+               "sin2_2phi_mean": 0.8, "phi_within_10deg_of_45": 0.4}
+        store.folder(key).mkdir(parents=True)
+        (store.folder(key) / "summary.json").write_text(json.dumps(
+            {"converged": True, "stable": True, "flat": flat, "energy": {"total": E}, "dofs": {"y": 10},
+             "newton_iterations": {"total": 1}, "wall_time_s": {"total": 1.0}, "interior_geometry": geo}))
+    res = hstudy.analyse(tmp_path, base, cfg, pts)
+    for m, p in p_of.items():
+        assert abs(res["excess_rates"][m]["slope"] - p) < 1e-9, (m, res["excess_rates"][m])
+        assert res["excess_rates"][m]["levels"] == [0.005, 0.01, 0.02]  # the flat h = 0.04 left out
+    for r in res["points"]:
+        assert abs(r["c3"] - C * r["h"] ** (p_of[r["model"]] - 3) * (50 if r["h"] == 0.04 else 1)) < 1e-9 * abs(r["c3"])
+        assert abs(r["K_ratio"] - 0.5 * (1 - r["h"])) < 1e-12
+        assert abs(r["H_rms_over_sqrt_minus_K"] - 0.02 / np.sqrt(0.2)) < 1e-12
+    text = (tmp_path / "tables.md").read_text()
+    assert "Interior geometry" in text and "p = 3.00" in text and "p = 2.00" in text
