@@ -80,7 +80,13 @@ class SceneStudy:
 
 
 def point_key(model: str, h: float, level: float) -> str:
+    """The folder name of a point; :func:`point_level` reads the level back."""
     return f"{model}_h{h:g}_r{level:g}"
+
+
+def point_level(key: str) -> float:
+    """The mesh level of a :func:`point_key`."""
+    return float(key.rsplit("_r", 1)[1])
 
 
 def point_scene(base: Scene, model: str, h: float, level: float, step: float | None = None,
@@ -181,7 +187,7 @@ def run_study(out: str | Path, base: Scene, cfg: SceneStudy, comm=MPI.COMM_WORLD
             res = run.solve(sc, store.folder(key), comm=comm, existing="clean")
             summ = dict(res.summary)
             summ["study_point"] = {"scene_key": sc.key(), "model": sc.model, "h": sc.h,
-                                   "level": float(key.rsplit("_r", 1)[1]), "size": sc.domain.size}
+                                   "level": point_level(key), "size": sc.domain.size}
             write_summary(store.folder(key), summ, comm=comm)
             print0(f"[study] {key}: E = {summ['energy']['total']:.12g}, {summ['newton_iterations']['total']} Newton its, "
                    f"converged {summ['converged']}, stable {summ['stable']}, {time.perf_counter() - t:.0f} s "
@@ -198,7 +204,7 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
     for key, sc in pts.items():
         s = store.load(key) if (store.folder(key) / "summary.json").is_file() else None
         bound = stretching_bound(sc)
-        row = {"model": sc.model, "h": sc.h, "level": float(key.rsplit("_r", 1)[1]), "size": sc.domain.size,
+        row = {"model": sc.model, "h": sc.h, "level": point_level(key), "size": sc.domain.size,
                "converged": bool(s and s.get("converged")), "stable": s.get("stable") if s else None,
                "flat": s.get("flat") if s else None, "dofs": sum(v for v in (s or {}).get("dofs", {}).values()
                                                                    if isinstance(v, (int, float))) or None,
