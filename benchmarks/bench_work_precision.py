@@ -1,0 +1,239 @@
+"""Work-precision figures: wall time of a solve against its energy and radius error, 2D and 3D.
+
+Scene: the built-in ``ribbon-segment`` (the 3 × 1 segment of the sphere ribbon, h = 0.01, s0 = 1/2 → 1)
+with its defaults except the mesh and the discretisation under study:
+
+* ``--suite 2d``: the paper's area-preserving 2D sheet (``2d-blended``), P2 with the lifted Hessian
+  (the default), P3 with C⁰-IP (the P3 default) and two P2 alternatives on the same axes: the lagged
+  C⁰-IP and the penalty-only curvature (inconsistent baseline); structured cells [3n, n].
+* ``--suite 3d``: the 3D slab (``3d``), P3 (default, q = 4) and P2 (q = 2), in-plane size S, 1 layer,
+  the scene's lift2d start (a 2D free-thickness solve at size 0.07, included in the wall time).
+
+Every configuration first solves its smallest mesh once (a warm-up, so the JIT cache is warm; kept
+in the records with ``warmup: true`` and its kernel counts, not plotted). Each point records dofs,
+wall time (the whole ``solve(scene)`` call, and its solve phase), Newton iterations, the stable flag
+of the summary, energy and fitted sphere radius; appended to ``benchmarks/results/work_precision/
+points.jsonl`` (one line per point, so an interrupted run keeps what it did).
+
+Errors (``--report``) are against one reference per suite, independent of the point: the finest run of
+the suite's most accurate configuration (2D: P3 on [48, 16]; 3D: P3 at size 0.07). They are
+discretisation errors of the model at this h; the distance to the h → 0 closed form (the summary's
+``reference``) is a modelling error and is reported separately. ``--report`` writes the figures into
+``docs/figures/`` and the table into ``benchmarks/results/work_precision/table.md``.
+
+Run: ``nice -n 10 .venv/bookworm/bin/python benchmarks/bench_work_precision.py --suite 2d`` (then
+``--suite 3d``, then ``--report``); the exact commands are in ``results/work_precision/COMMAND.txt``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results" / "work_precision"
+FIGURES = ROOT / "docs" / "figures"
+
+#: configurations: label → (model, degree, curvature, meshes); 2D meshes are n (cells [3n, n]), 3D sizes
+CONFIGS = {
+    "2d": {
+        "P2 lifted (default)": ("2d-blended", 2, "lifted", [4, 8, 16]),
+        "P3 C0-IP (default)": ("2d-blended", 3, "c0ip", [4, 6, 8, 12, 16]),
+        "P2 C0-IP (lagged)": ("2d-blended", 2, "c0ip", [4, 8, 16]),
+        "P2 penalty only": ("2d-blended", 2, "penalty", [4, 8, 16]),
+    },
+    "3d": {
+        "P3 q=4 (default)": ("3d", 3, None, [0.2, 0.14, 0.1, 0.07]),
+        "P2 q=2": ("3d", 2, None, [0.2, 0.14, 0.1, 0.07]),
+    },
+}
+#: the reference point of each suite: (configuration label, mesh)
+REFERENCE = {"2d": ("P3 C0-IP (default)", 16), "3d": ("P3 q=4 (default)", 0.07)}
+
+
+def overrides(model: str, degree: int, curvature: str | None, mesh: float) -> list[str]:
+    """The ``--set`` overrides of the ribbon-segment scene for one point."""
+    sets = [f"model={model}", f"discretisation.degree={degree}", "solver.verbose=false",
+            "output.fields=false", "output.png=false"]
+    if model.startswith("2d"):
+        n = int(mesh)
+        sets += [f"discretisation.curvature={curvature}", f"domain.cells=[{3 * n}, {n}]"]
+    else:
+        sets += [f"domain.size={mesh}"]
+    return sets
+
+
+def run_point(suite: str, label: str, mesh: float, warmup: bool) -> dict:
+    """Solve one point and return its record (no errors: those need the reference)."""
+    from nemablend.solver import scene
+    from nemablend.solver.run import solve
+
+    model, degree, curvature, _ = CONFIGS[suite][label]
+    sc = scene.load("ribbon-segment", overrides(model, degree, curvature, mesh))
+    t0 = time.perf_counter()
+    s = solve(sc).summary
+    wall = time.perf_counter() - t0
+    start2d = s.get("start_sheet2d") or {}
+    k = s.get("kernels") or {}
+    return {
+        "suite": suite, "config": label, "mesh": mesh, "warmup": warmup, "model": model, "degree": degree,
+        "curvature": curvature, "quadrature": s["scene"]["resolved"]["discretisation"]["quadrature"],
+        "dofs": s["dofs"]["y"] if isinstance(s["dofs"], dict) else s["dofs"],
+        "wall_s": wall, "solve_s": s["wall_time_s"].get("solve"),
+        "start2d_s": start2d.get("wall_time_solve"), "start2d_its": start2d.get("newton_iterations"),
+        "kernels_compiled": k.get("kernels_compiled"), "compile_s": k.get("compile_s"),
+        "newton_iterations": s["newton_iterations"]["total"], "al_outer": s.get("al_outer_iterations"),
+        "converged": s["converged"], "stable": s["stable"],
+        "failure": (s["failure"] or {}).get("reason"),
+        "energy": (s["energy"] or {}).get("total"), "R": s["midsurface"].get("sphere_radius"),
+        "closed_form": s.get("reference"),
+    }
+
+
+def run_suite(suite: str, only: list[str] | None) -> None:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = RESULTS / "points.jsonl"
+    for label, (_, _, _, meshes) in CONFIGS[suite].items():
+        if only and label not in only:
+            continue
+        for i, mesh in enumerate([meshes[0]] + list(meshes)):
+            rec = run_point(suite, label, mesh, warmup=(i == 0))
+            with open(out, "a") as f:
+                f.write(json.dumps(rec, default=float) + "\n")
+            print(f"{label:22s} {mesh!s:>5} {'warm-up' if rec['warmup'] else '':7s} dofs {rec['dofs']:6d} "
+                  f"its {rec['newton_iterations']:4d} wall {rec['wall_s']:7.1f} s stable {rec['stable']} "
+                  f"E {rec['energy']} R {rec['R']} kernels {rec['kernels_compiled']}", flush=True)
+
+
+# ---------------------------------------------------------------------------- report
+def with_errors(points: list[dict], ref: dict) -> list[dict]:
+    """Copies of ``points`` with relative energy and radius errors against ``ref`` (signed)."""
+    out = []
+    for p in points:
+        q = dict(p)
+        ok = p.get("energy") is not None and p.get("R") is not None
+        q["energy_err"] = (p["energy"] - ref["energy"]) / ref["energy"] if ok else None
+        q["R_err"] = (p["R"] - ref["R"]) / ref["R"] if ok else None
+        out.append(q)
+    return out
+
+
+def loglog_slope(x: list[float], y: list[float]) -> float:
+    """Least-squares slope of log|y| against log x (the rate in x; needs ≥ 2 points, y ≠ 0)."""
+    if len(x) < 2:
+        raise ValueError("a slope needs at least two points")
+    lx = [math.log(v) for v in x]
+    ly = [math.log(abs(v)) for v in y]
+    mx, my = sum(lx) / len(lx), sum(ly) / len(ly)
+    sxx = sum((a - mx) ** 2 for a in lx)
+    return sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sxx
+
+
+def load(path: Path) -> list[dict]:
+    """The records of ``points.jsonl``; a point run twice keeps its last record."""
+    recs: dict = {}
+    for line in path.read_text().splitlines():
+        if line.strip():
+            r = json.loads(line)
+            recs[(r["suite"], r["config"], r["mesh"], r["warmup"])] = r
+    return list(recs.values())
+
+
+def report() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    recs = load(RESULTS / "points.jsonl")
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    lines = ["# Work-precision points (`benchmarks/bench_work_precision.py`)", ""]
+    for suite in ("2d", "3d"):
+        pts = [r for r in recs if r["suite"] == suite and not r["warmup"]]
+        if not pts:
+            continue
+        rl, rm = REFERENCE[suite]
+        ref = next((r for r in pts if r["config"] == rl and r["mesh"] == rm and r["stable"]), None)
+        if ref is None:
+            print(f"{suite}: no reference point yet")
+            continue
+        pts = with_errors(pts, ref)
+        cf = ref.get("closed_form") or {}
+        lines += [f"## {suite.upper()}: reference {rl}, mesh {rm}: dofs {ref['dofs']}, E = {ref['energy']:.13g}, "
+                  f"R = {ref['R']:.6g}", ""]
+        if suite == "2d":
+            lines += [f"Closed form (h → 0, area-preserving): E = {cf['energy']['total']:.13g}, R = {cf['ribbon']['R']:.6g}; "
+                      f"the reference's distance: E {ref['energy'] / cf['energy']['total'] - 1:+.2e}, "
+                      f"R {ref['R'] / cf['ribbon']['R'] - 1:+.3f} (modelling error, finite h).", ""]
+        else:
+            lines += [f"Closed form (h → 0, free thickness): R = {cf['R_free_thickness']:.6g}; the reference's distance: "
+                      f"R {ref['R'] / cf['R_free_thickness'] - 1:+.3f} (modelling error, finite h).", ""]
+        lines += ["| configuration | mesh | dofs | Newton its | wall s | energy err | R err | certified |",
+                  "|---|---|---|---|---|---|---|---|"]
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
+        slopes = []
+        for label in CONFIGS[suite]:
+            c = sorted((p for p in pts if p["config"] == label), key=lambda p: p["dofs"])
+            for p in c:
+                isref = p is not None and p["config"] == rl and p["mesh"] == rm
+                mesh = f"[{3 * int(p['mesh'])}, {int(p['mesh'])}]" if suite == "2d" else f"{p['mesh']}"
+                e = "ref." if isref else (f"{p['energy_err']:+.2e}" if p["energy_err"] is not None else "–")
+                r_ = "ref." if isref else (f"{p['R_err']:+.2e}" if p["R_err"] is not None else "–")
+                cert = "yes" if p["stable"] else ("failed: " + str(p["failure"]) if p["failure"] else "no")
+                lines.append(f"| {label} | {mesh} | {p['dofs']} | {p['newton_iterations']} | {p['wall_s']:.1f} | "
+                             f"{e} | {r_} | {cert} |")
+            c = [p for p in c if not (p["config"] == rl and p["mesh"] == rm) and p["energy_err"] is not None]
+            if not c:
+                continue
+            for ax, key in zip(axes, ("energy_err", "R_err")):
+                w = [p["wall_s"] for p in c]
+                v = [abs(p[key]) for p in c]
+                line, = ax.loglog(w, v, "o-", label=label)
+                for p, x, y in zip(c, w, v):  # hollow marker: not certified
+                    if not p["stable"]:
+                        ax.plot([x], [y], "x", color="k", ms=9)
+            tail = c[-3:] if len(c) >= 3 else c
+            if len(tail) >= 2:
+                slopes.append((label, [p["dofs"] for p in tail],
+                               loglog_slope([p["dofs"] for p in tail], [p["energy_err"] for p in tail]),
+                               loglog_slope([p["dofs"] for p in tail], [p["R_err"] for p in tail])))
+        lines += ["", "Slopes of |error| against dofs (least squares on the finest ≤ 3 non-reference points; "
+                  "×(−2) gives the rate in the mesh size):", "",
+                  "| configuration | dofs used | energy | radius |", "|---|---|---|---|"]
+        lines += [f"| {lab} | {', '.join(map(str, d))} | {se:.2f} | {sr:.2f} |" for lab, d, se, sr in slopes]
+        lines.append("")
+        what = ("2D area-preserving sheet" if suite == "2d" else "3D slab, 1 layer, lift2d start")
+        for ax, name in zip(axes, ("|relative energy error|", "|relative radius error|")):
+            ax.set_xlabel("wall time of solve(scene), s (warm JIT cache)")
+            ax.set_ylabel(name)
+            ax.grid(True, which="both", alpha=0.3)
+        axes[0].legend(fontsize=8)
+        fig.suptitle(f"ribbon segment 3×1, h = 0.01, {what}: errors against the finest run "
+                     f"({rl}, {'n' if suite == '2d' else 'size'} = {rm}; discretisation error only)", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(FIGURES / f"work_precision_{suite}.png", dpi=110)
+        plt.close(fig)
+        print(f"written {FIGURES / f'work_precision_{suite}.png'}")
+    (RESULTS / "table.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--suite", choices=("2d", "3d"))
+    p.add_argument("--only", nargs="*", help="configuration labels to run (default: all of the suite)")
+    p.add_argument("--report", action="store_true", help="errors, slopes, table and figures from points.jsonl")
+    a = p.parse_args()
+    if a.suite:
+        run_suite(a.suite, a.only)
+    if a.report:
+        report()
+
+
+if __name__ == "__main__":
+    main()
