@@ -16,7 +16,9 @@ of the summary, energy and fitted sphere radius; appended to ``benchmarks/result
 points.jsonl`` (one line per point, so an interrupted run keeps what it did).
 
 Errors (``--report``) are against one reference per suite, independent of the point: the finest run of
-the suite's most accurate configuration (2D: P3 on [48, 16]; 3D: P3 at size 0.07). They are
+the suite's most accurate configuration (2D: P3 on [48, 16]; 3D: P3 at size 0.07). The radius is
+the sphere fitted through 21 fixed material points (:func:`fixed_radius`), the summary's vertex fit
+beside it. They are
 discretisation errors of the model at this h; the distance to the h → 0 closed form (the summary's
 ``reference``) is a modelling error and is reported separately. ``--report`` writes the figures into
 ``docs/figures/`` and the table into ``benchmarks/results/work_precision/table.md``.
@@ -42,7 +44,7 @@ FIGURES = ROOT / "docs" / "figures"
 #: configurations: label → (model, degree, curvature, meshes); 2D meshes are n (cells [3n, n]), 3D sizes
 CONFIGS = {
     "2d": {
-        "P2 lifted (default)": ("2d-blended", 2, "lifted", [4, 8, 16]),
+        "P2 lifted (default)": ("2d-blended", 2, "lifted", [4, 8, 16, 32]),
         "P3 C0-IP (default)": ("2d-blended", 3, "c0ip", [4, 6, 8, 12, 16]),
         "P2 C0-IP (lagged)": ("2d-blended", 2, "c0ip", [4, 8, 16]),
         "P2 penalty only": ("2d-blended", 2, "penalty", [4, 8, 16]),
@@ -68,40 +70,75 @@ def overrides(model: str, degree: int, curvature: str | None, mesh: float) -> li
     return sets
 
 
+#: the material points of the fixed-sample radius R_fixed: {0, 0.5, …, 3} × {0, 0.5, 1} on the 3 × 1
+#: segment, vertices of every 2D mesh of the study (n even), so there the fit uses nodal values only
+FIXED_POINTS = [(0.5 * i, 0.5 * j) for i in range(7) for j in range(3)]
+
+
+def fixed_radius(ref_xy, def_xyz, points=FIXED_POINTS) -> float:
+    """Radius of the least-squares sphere through the deformed positions of fixed material points.
+
+    The summary's radius is fitted through the mesh vertices, a sample that changes with the mesh
+    (its boundary rows weigh as much as interior ones: an O(size) bias of the diagnostic at any
+    element degree). Here the sample is the same material points for every mesh: the mid-surface
+    map, piecewise linear between the vertices, is evaluated there (exact nodal values when the
+    points are vertices, else an O(size²) interpolation error).
+    """
+    import numpy as np
+    from scipy.interpolate import LinearNDInterpolator
+
+    from nemablend.solver.diagnostics import fit_sphere
+
+    xyz = LinearNDInterpolator(np.asarray(ref_xy)[:, :2], np.asarray(def_xyz))(np.asarray(points, dtype=float))
+    if not np.all(np.isfinite(xyz)):
+        raise ValueError("a fixed point lies outside the mid-surface triangulation")
+    return float(fit_sphere(xyz)["radius"])
+
+
 def run_point(suite: str, label: str, mesh: float, warmup: bool) -> dict:
     """Solve one point and return its record (no errors: those need the reference)."""
+    import tempfile
+
+    import numpy as np
+
     from nemablend.solver import scene
     from nemablend.solver.run import solve
 
     model, degree, curvature, _ = CONFIGS[suite][label]
     sc = scene.load("ribbon-segment", overrides(model, degree, curvature, mesh))
-    t0 = time.perf_counter()
-    s = solve(sc).summary
-    wall = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory(prefix="wp_") as tmp:  # the summary and midsurface.csv only
+        t0 = time.perf_counter()
+        s = solve(sc, outdir=tmp).summary
+        wall = time.perf_counter() - t0
+        mid = np.loadtxt(Path(tmp) / "midsurface.csv", delimiter=",", skiprows=1) if s["converged"] else None
+    R_fixed = fixed_radius(mid[:, :2], mid[:, 2:5]) if mid is not None else None
     start2d = s.get("start_sheet2d") or {}
     k = s.get("kernels") or {}
     return {
         "suite": suite, "config": label, "mesh": mesh, "warmup": warmup, "model": model, "degree": degree,
         "curvature": curvature, "quadrature": s["scene"]["resolved"]["discretisation"]["quadrature"],
-        "dofs": s["dofs"]["y"] if isinstance(s["dofs"], dict) else s["dofs"],
+        "dofs": s["dofs"].get("y", s["dofs"].get("u")) if isinstance(s["dofs"], dict) else s["dofs"],
         "wall_s": wall, "solve_s": s["wall_time_s"].get("solve"),
         "start2d_s": start2d.get("wall_time_solve"), "start2d_its": start2d.get("newton_iterations"),
         "kernels_compiled": k.get("kernels_compiled"), "compile_s": k.get("compile_s"),
         "newton_iterations": s["newton_iterations"]["total"], "al_outer": s.get("al_outer_iterations"),
         "converged": s["converged"], "stable": s["stable"],
         "failure": (s["failure"] or {}).get("reason"),
-        "energy": (s["energy"] or {}).get("total"), "R": s["midsurface"].get("sphere_radius"),
-        "closed_form": s.get("reference"),
+        "energy": (s["energy"] or {}).get("total"), "R_vertices": s["midsurface"].get("sphere_radius"),
+        "R": R_fixed, "closed_form": s.get("reference"),
     }
 
 
-def run_suite(suite: str, only: list[str] | None) -> None:
+def run_suite(suite: str, only: list[str] | None, meshes_only: list[float] | None = None) -> None:
+    """Run the configurations of a suite (``only``: their labels), each after a warm-up solve of its
+    smallest mesh; ``meshes_only`` restricts the measured meshes (the warm-up stays the smallest)."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / "points.jsonl"
     for label, (_, _, _, meshes) in CONFIGS[suite].items():
         if only and label not in only:
             continue
-        for i, mesh in enumerate([meshes[0]] + list(meshes)):
+        todo = [m for m in meshes if meshes_only is None or m in meshes_only]
+        for i, mesh in enumerate([meshes[0]] + todo):
             rec = run_point(suite, label, mesh, warmup=(i == 0))
             with open(out, "a") as f:
                 f.write(json.dumps(rec, default=float) + "\n")
@@ -119,6 +156,8 @@ def with_errors(points: list[dict], ref: dict) -> list[dict]:
         ok = p.get("energy") is not None and p.get("R") is not None
         q["energy_err"] = (p["energy"] - ref["energy"]) / ref["energy"] if ok else None
         q["R_err"] = (p["R"] - ref["R"]) / ref["R"] if ok else None
+        okv = p.get("R_vertices") is not None and ref.get("R_vertices") is not None
+        q["R_vertices_err"] = (p["R_vertices"] - ref["R_vertices"]) / ref["R_vertices"] if okv else None
         out.append(q)
     return out
 
@@ -173,8 +212,8 @@ def report() -> None:
         else:
             lines += [f"Closed form (h → 0, free thickness): R = {cf['R_free_thickness']:.6g}; the reference's distance: "
                       f"R {ref['R'] / cf['R_free_thickness'] - 1:+.3f} (modelling error, finite h).", ""]
-        lines += ["| configuration | mesh | dofs | Newton its | wall s | energy err | R err | certified |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += ["| configuration | mesh | dofs | Newton its | wall s | energy err | R err | R err (vertex fit) | certified |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
         slopes = []
         for label in CONFIGS[suite]:
@@ -184,9 +223,10 @@ def report() -> None:
                 mesh = f"[{3 * int(p['mesh'])}, {int(p['mesh'])}]" if suite == "2d" else f"{p['mesh']}"
                 e = "ref." if isref else (f"{p['energy_err']:+.2e}" if p["energy_err"] is not None else "–")
                 r_ = "ref." if isref else (f"{p['R_err']:+.2e}" if p["R_err"] is not None else "–")
+                rv = "ref." if isref else (f"{p['R_vertices_err']:+.2e}" if p["R_vertices_err"] is not None else "–")
                 cert = "yes" if p["stable"] else ("failed: " + str(p["failure"]) if p["failure"] else "no")
                 lines.append(f"| {label} | {mesh} | {p['dofs']} | {p['newton_iterations']} | {p['wall_s']:.1f} | "
-                             f"{e} | {r_} | {cert} |")
+                             f"{e} | {r_} | {rv} | {cert} |")
             c = [p for p in c if not (p["config"] == rl and p["mesh"] == rm) and p["energy_err"] is not None]
             if not c:
                 continue
@@ -194,7 +234,7 @@ def report() -> None:
                 w = [p["wall_s"] for p in c]
                 v = [abs(p[key]) for p in c]
                 line, = ax.loglog(w, v, "o-", label=label)
-                for p, x, y in zip(c, w, v):  # hollow marker: not certified
+                for p, x, y in zip(c, w, v):  # a cross: not certified (unstable or failed)
                     if not p["stable"]:
                         ax.plot([x], [y], "x", color="k", ms=9)
             tail = c[-3:] if len(c) >= 3 else c
@@ -208,7 +248,8 @@ def report() -> None:
         lines += [f"| {lab} | {', '.join(map(str, d))} | {se:.2f} | {sr:.2f} |" for lab, d, se, sr in slopes]
         lines.append("")
         what = ("2D area-preserving sheet" if suite == "2d" else "3D slab, 1 layer, lift2d start")
-        for ax, name in zip(axes, ("|relative energy error|", "|relative radius error|")):
+        for ax, name in zip(axes, ("|relative energy error|",
+                                   "|relative radius error| (sphere through 21 fixed material points)")):
             ax.set_xlabel("wall time of solve(scene), s (warm JIT cache)")
             ax.set_ylabel(name)
             ax.grid(True, which="both", alpha=0.3)
@@ -227,10 +268,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--suite", choices=("2d", "3d"))
     p.add_argument("--only", nargs="*", help="configuration labels to run (default: all of the suite)")
+    p.add_argument("--meshes", nargs="*", type=float, help="only these meshes (n in 2D, size in 3D)")
     p.add_argument("--report", action="store_true", help="errors, slopes, table and figures from points.jsonl")
     a = p.parse_args()
     if a.suite:
-        run_suite(a.suite, a.only)
+        run_suite(a.suite, a.only, a.meshes)
     if a.report:
         report()
 
