@@ -173,6 +173,33 @@ def loglog_slope(x: list[float], y: list[float]) -> float:
     return sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sxx
 
 
+def richardson(h: list[float], v: list[float]) -> tuple[float, float] | None:
+    """Observed rate p and the error of the finest value, from three values v_i ≈ v∞ + c h_i^p.
+
+    ``h``: the mesh parameters (decreasing), ``v``: the values. p solves
+    (v1 − v2)/(v2 − v3) = (h1^p − h2^p)/(h2^p − h3^p) (bisection on p ∈ [0.1, 12]; the ratios need not be
+    equal); the finest value's error is v3 − v∞ = (v2 − v3) h3^p/(h2^p − h3^p). None if the values are not
+    monotone (no single power law) or p is outside the bracket.
+    """
+    (h1, h2, h3), (v1, v2, v3) = h, v
+    d12, d23 = v1 - v2, v2 - v3
+    if d12 == 0 or d23 == 0 or (d12 > 0) != (d23 > 0):
+        return None
+    target = d12 / d23
+
+    def g(p: float) -> float:
+        return (h1 ** p - h2 ** p) / (h2 ** p - h3 ** p) - target
+
+    lo, hi = 0.1, 12.0
+    if g(lo) * g(hi) > 0:
+        return None
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if g(lo) * g(mid) > 0 else (lo, mid)
+    p = 0.5 * (lo + hi)
+    return p, d23 * h3 ** p / (h2 ** p - h3 ** p)
+
+
 def load(path: Path) -> list[dict]:
     """The records of ``points.jsonl``; a point run twice keeps its last record."""
     recs: dict = {}
@@ -203,6 +230,10 @@ def report() -> None:
             continue
         pts = with_errors(pts, ref)
         cf = ref.get("closed_form") or {}
+        # the reference's own error, from its configuration's three finest runs (a power-law fit)
+        seq = sorted((p for p in pts if p["config"] == rl and p["energy"] is not None), key=lambda p: -p["dofs"])[:3][::-1]
+        hs = [1 / p["mesh"] if suite == "2d" else p["mesh"] for p in seq]
+        own = {k: richardson(hs, [p[k] for p in seq]) if len(seq) == 3 else None for k in ("energy", "R")}
         lines += [f"## {suite.upper()}: reference {rl}, mesh {rm}: dofs {ref['dofs']}, E = {ref['energy']:.13g}, "
                   f"R = {ref['R']:.6g}", ""]
         if suite == "2d":
@@ -212,7 +243,12 @@ def report() -> None:
         else:
             lines += [f"Closed form (h → 0, free thickness): R = {cf['R_free_thickness']:.6g}; the reference's distance: "
                       f"R {ref['R'] / cf['R_free_thickness'] - 1:+.3f} (modelling error, finite h).", ""]
-        lines += ["| configuration | mesh | dofs | Newton its | wall s | energy err | R err | R err (vertex fit) | certified |",
+        for k, what in (("energy", "energy"), ("R", "radius")):
+            o = own[k]
+            lines.append(f"The reference's own {what} error, from the power law through its three finest runs: "
+                         + (f"observed rate {o[0]:.2f} in the mesh size, error {o[1] / ref[k]:+.1e} relative." if o
+                            else "no single power law (not monotone)."))
+        lines += ["", "| configuration | mesh | dofs | Newton its | wall s | energy err | R err | R err (vertex fit) | certified |",
                   "|---|---|---|---|---|---|---|---|---|"]
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
         slopes = []
@@ -239,24 +275,30 @@ def report() -> None:
                         ax.plot([x], [y], "x", color="k", ms=9)
             tail = c[-3:] if len(c) >= 3 else c
             if len(tail) >= 2:
-                slopes.append((label, [p["dofs"] for p in tail],
-                               loglog_slope([p["dofs"] for p in tail], [p["energy_err"] for p in tail]),
-                               loglog_slope([p["dofs"] for p in tail], [p["R_err"] for p in tail])))
+                d = [p["dofs"] for p in tail]
+                slopes.append((label, d, *(f"{loglog_slope(d, [p[k] for p in tail]):.2f} "
+                                           f"({loglog_slope(d[-2:], [p[k] for p in tail[-2:]]):.2f})"
+                                           for k in ("energy_err", "R_err"))))
         lines += ["", "Slopes of |error| against dofs (least squares on the finest ≤ 3 non-reference points; "
-                  "×(−2) gives the rate in the mesh size):", "",
+                  "in brackets the last pair alone; ×(−2) gives the rate in the mesh size):", "",
                   "| configuration | dofs used | energy | radius |", "|---|---|---|---|"]
-        lines += [f"| {lab} | {', '.join(map(str, d))} | {se:.2f} | {sr:.2f} |" for lab, d, se, sr in slopes]
+        lines += [f"| {lab} | {', '.join(map(str, d))} | {se} | {sr} |" for lab, d, se, sr in slopes]
         lines.append("")
         what = ("2D area-preserving sheet" if suite == "2d" else "3D slab, 1 layer, lift2d start")
-        for ax, name in zip(axes, ("|relative energy error|",
-                                   "|relative radius error| (sphere through 21 fixed material points)")):
+        for ax, name, k in zip(axes, ("|relative energy error|", "|relative radius error| (21 fixed points)"),
+                               ("energy", "R")):
+            if own[k]:  # below this line the reference's own error is as large as the plotted one
+                ax.axhline(abs(own[k][1] / ref[k]), color="grey", ls=":", lw=1.2)
+                ax.text(ax.get_xlim()[0] * 1.1, abs(own[k][1] / ref[k]) * 1.15, "reference's own error (estimate)",
+                        fontsize=7, color="grey")
             ax.set_xlabel("wall time of solve(scene), s (warm JIT cache)")
             ax.set_ylabel(name)
             ax.grid(True, which="both", alpha=0.3)
-        axes[0].legend(fontsize=8)
-        fig.suptitle(f"ribbon segment 3×1, h = 0.01, {what}: errors against the finest run "
-                     f"({rl}, {'n' if suite == '2d' else 'size'} = {rm}; discretisation error only)", fontsize=9)
-        fig.tight_layout()
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=4, fontsize=8)
+        fig.suptitle(f"ribbon segment 3×1, h = 0.01, {what}: errors against the finest run\n"
+                     f"({rl}, {'n' if suite == '2d' else 'size'} = {rm}): discretisation error only, not the distance "
+                     f"to the h → 0 closed form; x: not certified", fontsize=9)
+        fig.tight_layout(rect=(0, 0.06, 1, 0.93))
         fig.savefig(FIGURES / f"work_precision_{suite}.png", dpi=110)
         plt.close(fig)
         print(f"written {FIGURES / f'work_precision_{suite}.png'}")

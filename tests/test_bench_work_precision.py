@@ -65,3 +65,14 @@ def test_fixed_radius_uses_the_same_material_points_on_every_mesh():
         assert wp.fixed_radius(xy, moved) == pytest.approx(2.0, rel=1e-12)
     with pytest.raises(ValueError):
         wp.fixed_radius(xy[xy[:, 0] < 2.9], sphere(xy[xy[:, 0] < 2.9]))
+
+
+def test_richardson_recovers_rate_and_error_of_a_power_law_on_unequal_ratios():
+    import bench_work_precision as wp
+
+    h = [0.14, 0.1, 0.07]  # the 3D sizes: ratios 1.4 and 1.43
+    v = [2.0 + 0.3 * x ** 3.5 for x in h]
+    p, err = wp.richardson(h, v)
+    assert p == pytest.approx(3.5, abs=1e-9)
+    assert err == pytest.approx(0.3 * 0.07 ** 3.5, rel=1e-8)
+    assert wp.richardson([0.25, 1 / 6, 0.125], [1.0, 0.9, 0.95]) is None  # not monotone
