@@ -44,7 +44,7 @@ FIGURES = ROOT / "docs" / "figures"
 #: configurations: label → (model, degree, curvature, meshes); 2D meshes are n (cells [3n, n]), 3D sizes
 CONFIGS = {
     "2d": {
-        "P2 lifted (default)": ("2d-blended", 2, "lifted", [4, 8, 16, 32]),
+        "P2 lifted (default)": ("2d-blended", 2, "lifted", [4, 8, 16]),
         "P3 C0-IP (default)": ("2d-blended", 3, "c0ip", [4, 6, 8, 12, 16]),
         "P2 C0-IP (lagged)": ("2d-blended", 2, "c0ip", [4, 8, 16]),
         "P2 penalty only": ("2d-blended", 2, "penalty", [4, 8, 16]),
@@ -153,9 +153,8 @@ def with_errors(points: list[dict], ref: dict) -> list[dict]:
     out = []
     for p in points:
         q = dict(p)
-        ok = p.get("energy") is not None and p.get("R") is not None
-        q["energy_err"] = (p["energy"] - ref["energy"]) / ref["energy"] if ok else None
-        q["R_err"] = (p["R"] - ref["R"]) / ref["R"] if ok else None
+        q["energy_err"] = (p["energy"] - ref["energy"]) / ref["energy"] if p.get("energy") is not None else None
+        q["R_err"] = (p["R"] - ref["R"]) / ref["R"] if p.get("R") is not None and ref.get("R") else None
         okv = p.get("R_vertices") is not None and ref.get("R_vertices") is not None
         q["R_vertices_err"] = (p["R_vertices"] - ref["R_vertices"]) / ref["R_vertices"] if okv else None
         out.append(q)
@@ -200,6 +199,20 @@ def richardson(h: list[float], v: list[float]) -> tuple[float, float] | None:
     return p, d23 * h3 ** p / (h2 ** p - h3 ** p)
 
 
+def grid_radius(rec: dict, study: list[dict]) -> float | None:
+    """R_grid of the same discrete state in the 3D mesh study (``results/slab3d/mesh.jsonl``), or None.
+
+    That study evaluates the solution itself at a fixed 61 × 21 grid of reference points (no
+    interpolation), the cleanest radius of a 3D state; a record is the same state when it has the
+    same dofs and the same energy to 1e-11 relative (the starts reach one certified state to 1.6e-14).
+    """
+    for r in study:
+        if (r.get("dofs") == rec["dofs"] and r.get("R_grid") is not None and rec.get("energy")
+                and abs(r["energy"] - rec["energy"]) <= 1e-11 * abs(rec["energy"])):
+            return float(r["R_grid"])
+    return None
+
+
 def load(path: Path) -> list[dict]:
     """The records of ``points.jsonl``; a point run twice keeps its last record."""
     recs: dict = {}
@@ -217,6 +230,13 @@ def report() -> None:
     import matplotlib.pyplot as plt
 
     recs = load(RESULTS / "points.jsonl")
+    study_path = ROOT / "benchmarks" / "results" / "slab3d" / "mesh.jsonl"
+    study = [json.loads(x) for x in study_path.read_text().splitlines() if x.strip()] if study_path.exists() else []
+    for r in recs:  # 3D: the radius of the mesh study's fixed-grid evaluation where it has the state
+        if r["suite"] == "3d":
+            g = grid_radius(r, study)
+            r["R_fixed_points"], r["R_source"] = r["R"], "grid" if g is not None else "21 points"
+            r["R"] = g if g is not None else r["R"]
     FIGURES.mkdir(parents=True, exist_ok=True)
     lines = ["# Work-precision points (`benchmarks/bench_work_precision.py`)", ""]
     for suite in ("2d", "3d"):
@@ -231,11 +251,13 @@ def report() -> None:
         pts = with_errors(pts, ref)
         cf = ref.get("closed_form") or {}
         # the reference's own error, from its configuration's three finest runs (a power-law fit)
-        seq = sorted((p for p in pts if p["config"] == rl and p["energy"] is not None), key=lambda p: -p["dofs"])[:3][::-1]
-        hs = [1 / p["mesh"] if suite == "2d" else p["mesh"] for p in seq]
-        own = {k: richardson(hs, [p[k] for p in seq]) if len(seq) == 3 else None for k in ("energy", "R")}
+        own = {}
+        for k in ("energy", "R"):
+            seq = sorted((p for p in pts if p["config"] == rl and p.get(k) is not None), key=lambda p: -p["dofs"])[:3][::-1]
+            hs = [1 / p["mesh"] if suite == "2d" else p["mesh"] for p in seq]
+            own[k] = richardson(hs, [p[k] for p in seq]) if len(seq) == 3 else None
         lines += [f"## {suite.upper()}: reference {rl}, mesh {rm}: dofs {ref['dofs']}, E = {ref['energy']:.13g}, "
-                  f"R = {ref['R']:.6g}", ""]
+                  f"R = {ref['R']:.6g}" + (" (R_grid of the mesh study's record of the same state)" if suite == "3d" else ""), ""]
         if suite == "2d":
             lines += [f"Closed form (h → 0, area-preserving): E = {cf['energy']['total']:.13g}, R = {cf['ribbon']['R']:.6g}; "
                       f"the reference's distance: E {ref['energy'] / cf['energy']['total'] - 1:+.2e}, "
@@ -259,34 +281,39 @@ def report() -> None:
                 mesh = f"[{3 * int(p['mesh'])}, {int(p['mesh'])}]" if suite == "2d" else f"{p['mesh']}"
                 e = "ref." if isref else (f"{p['energy_err']:+.2e}" if p["energy_err"] is not None else "–")
                 r_ = "ref." if isref else (f"{p['R_err']:+.2e}" if p["R_err"] is not None else "–")
+                if p.get("R_source") == "21 points":  # no mesh-study record of this 3D state
+                    r_ += " (21 points)"
                 rv = "ref." if isref else (f"{p['R_vertices_err']:+.2e}" if p["R_vertices_err"] is not None else "–")
                 cert = "yes" if p["stable"] else ("failed: " + str(p["failure"]) if p["failure"] else "no")
                 lines.append(f"| {label} | {mesh} | {p['dofs']} | {p['newton_iterations']} | {p['wall_s']:.1f} | "
                              f"{e} | {r_} | {rv} | {cert} |")
-            c = [p for p in c if not (p["config"] == rl and p["mesh"] == rm) and p["energy_err"] is not None]
-            if not c:
-                continue
+            c = [p for p in c if not (p["config"] == rl and p["mesh"] == rm)]
+            color = None
+            cells = []
             for ax, key in zip(axes, ("energy_err", "R_err")):
-                w = [p["wall_s"] for p in c]
-                v = [abs(p[key]) for p in c]
-                line, = ax.loglog(w, v, "o-", label=label)
-                for p, x, y in zip(c, w, v):  # a cross: not certified (unstable or failed)
+                ck = [p for p in c if p[key] is not None]
+                w = [p["wall_s"] for p in ck]
+                v = [abs(p[key]) for p in ck]
+                if ck:
+                    line, = ax.loglog(w, v, "o-", label=label, color=color)
+                    color = line.get_color()
+                for p, x, y in zip(ck, w, v):  # a cross: not certified (unstable or failed)
                     if not p["stable"]:
                         ax.plot([x], [y], "x", color="k", ms=9)
-            tail = c[-3:] if len(c) >= 3 else c
-            if len(tail) >= 2:
+                tail = ck[-3:]
                 d = [p["dofs"] for p in tail]
-                slopes.append((label, d, *(f"{loglog_slope(d, [p[k] for p in tail]):.2f} "
-                                           f"({loglog_slope(d[-2:], [p[k] for p in tail[-2:]]):.2f})"
-                                           for k in ("energy_err", "R_err"))))
+                cells.append(f"{', '.join(map(str, d))}: {loglog_slope(d, [p[key] for p in tail]):.2f} "
+                             f"({loglog_slope(d[-2:], [p[key] for p in tail[-2:]]):.2f})" if len(tail) >= 2 else "–")
+            slopes.append((label, *cells))
         lines += ["", "Slopes of |error| against dofs (least squares on the finest ≤ 3 non-reference points; "
                   "in brackets the last pair alone; ×(−2) gives the rate in the mesh size):", "",
-                  "| configuration | dofs used | energy | radius |", "|---|---|---|---|"]
-        lines += [f"| {lab} | {', '.join(map(str, d))} | {se} | {sr} |" for lab, d, se, sr in slopes]
+                  "| configuration | energy: dofs used: slope | radius: dofs used: slope |", "|---|---|---|"]
+        lines += [f"| {lab} | {se} | {sr} |" for lab, se, sr in slopes]
         lines.append("")
         what = ("2D area-preserving sheet" if suite == "2d" else "3D slab, 1 layer, lift2d start")
-        for ax, name, k in zip(axes, ("|relative energy error|", "|relative radius error| (21 fixed points)"),
-                               ("energy", "R")):
+        rname = ("|relative radius error| (21 fixed points)" if suite == "2d" else
+                 "|relative radius error| (R_grid, 61×21 points)")
+        for ax, name, k in zip(axes, ("|relative energy error|", rname), ("energy", "R")):
             if own[k]:  # below this line the reference's own error is as large as the plotted one
                 ax.axhline(abs(own[k][1] / ref[k]), color="grey", ls=":", lw=1.2)
                 ax.text(ax.get_xlim()[0] * 1.1, abs(own[k][1] / ref[k]) * 1.15, "reference's own error (estimate)",
