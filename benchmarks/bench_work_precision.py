@@ -16,11 +16,13 @@ of the summary, energy and fitted sphere radius; appended to ``benchmarks/result
 points.jsonl`` (one line per point, so an interrupted run keeps what it did).
 
 Errors (``--report``) are against one reference per suite, independent of the point: the finest run of
-the suite's most accurate configuration (2D: P3 on [48, 16]; 3D: P3 at size 0.07). The radius is
-the sphere fitted through 21 fixed material points (:func:`fixed_radius`), the summary's vertex fit
-beside it. They are
+the suite's most accurate configuration (2D: P3 on [48, 16]; 3D: P3 at size 0.07). They are
 discretisation errors of the model at this h; the distance to the h → 0 closed form (the summary's
-``reference``) is a modelling error and is reported separately. ``--report`` writes the figures into
+``reference``) is a modelling error and is reported separately. The radius (the summary's vertex fit
+beside it in the table): 2D, the sphere through 21 fixed material points that are vertices of every
+mesh (:func:`fixed_radius`); 3D, R_grid of the mesh study's record of the same discrete state
+(:func:`grid_radius`; the 21-point fit, whose points are not 3D vertices, where there is none). The
+reference's own error is estimated from its configuration's three finest runs (:func:`richardson`). ``--report`` writes the figures into
 ``docs/figures/`` and the table into ``benchmarks/results/work_precision/table.md``.
 
 Run: ``nice -n 10 .venv/bookworm/bin/python benchmarks/bench_work_precision.py --suite 2d`` (then
