@@ -28,6 +28,16 @@ energy e(u) = E(u, Pu + z₀) exactly, by the chain rule on assembled matrices:
 all four blocks from ``ufl.derivative`` of the one energy form. Dirichlet rows and columns of u
 are removed from P (assembled with the bcs) and from E_uz, so ∇²e keeps dolfinx's bc structure.
 Inertia control, line search, certificate and saddle escape are unchanged: they act on e(u).
+
+Terms that are not cell integrals (:class:`ExtraTerm`). A term such as a square of cell means,
+``(c/2) Σ_T |T| (P_T g)²`` with ``P_T g`` the mean of g(u) over the cell T, has no UFL integrand.
+It is written with a coefficient ``p`` the term refreshes from u before every assembly (a frozen
+Function, so ``ufl.derivative`` does not see it): the forms carry ``∫ c p g`` (the true gradient
+with p = P g frozen), the term adds the energy correction ``-(c/2) Σ |T| p²`` and the part of the
+Hessian the frozen p misses (here the low-rank ``c Bᵀ diag(1/|T|) B``, B the cell means of Dg).
+The Newton calls ``update`` before assembling, adds ``energy()`` to the energy and lets ``hessian``
+add into the assembled Hessian; if that addition is positive semi-definite the inertia certificate
+keeps its meaning (used by the 2D sheet's cell-mean AL penalty, ``solver/sheet2d.py``).
 """
 from __future__ import annotations
 
@@ -135,6 +145,23 @@ class LinearAux:
     z0: PETSc.Vec | None = None
 
 
+@dataclasses.dataclass
+class ExtraTerm:
+    """A term of the energy that is not a cell integral (see the module doc).
+
+    Attributes:
+        update: brings the term's coefficients up to date with the current u (and z); called before
+            every energy, residual and Hessian assembly.
+        energy: the value added to the assembled energy (summed over ranks).
+        hessian: adds the term's missing Hessian part into the assembled Hessian (its sparsity must be
+            within the Hessian's: couplings of dofs sharing a cell; Dirichlet rows and columns zero).
+    """
+
+    update: Callable[[], None]
+    energy: Callable[[], float]
+    hessian: Callable[[PETSc.Mat], None] | None = None
+
+
 class InertiaNewton:
     """Minimise E(u) over a dolfinx Function ``u`` with Dirichlet conditions ``bcs``.
 
@@ -154,12 +181,15 @@ class InertiaNewton:
         form_compiler_options: passed to FFCx (set quadrature degrees in the measures instead).
         aux: a :class:`LinearAux` field ``z = P u + z0`` on which ``energy`` also depends: the
             Newton minimises ``E(u, P u + z0)`` (chain rule on assembled matrices).
+        extra: an :class:`ExtraTerm` (a term that is not a cell integral), or None.
     """
 
     def __init__(self, energy: ufl.Form | Sequence[ufl.Form], u: dolfinx.fem.Function, bcs: list | None = None,
                  shift_form: ufl.Form | None = None, options: NewtonOptions | None = None,
-                 form_compiler_options: dict | None = None, aux: LinearAux | None = None) -> None:
+                 form_compiler_options: dict | None = None, aux: LinearAux | None = None,
+                 extra: ExtraTerm | None = None) -> None:
         self.u = u
+        self.extra = extra
         self.bcs = bcs or []
         self.opts = options or NewtonOptions()
         V = u.function_space
@@ -254,11 +284,16 @@ class InertiaNewton:
         """E(u) at the current u (with z = P u + z0 if eliminated), summed over ranks."""
         if self.aux is not None:
             self._update_aux()
+        if self.extra is not None:
+            self.extra.update()
+            return sum(assemble_scalar(e, self.comm) for e in self.E_parts) + self.extra.energy()
         return sum(assemble_scalar(e, self.comm) for e in self.E_parts)
 
     def _residual(self) -> float:
         if self.aux is not None:
             self._update_aux()
+        if self.extra is not None:
+            self.extra.update()
         with self.b.localForm() as loc:
             loc.set(0.0)
         for r in self.R_parts:  # assemble_vector adds into b
@@ -277,12 +312,18 @@ class InertiaNewton:
     def _hessian(self) -> None:
         if self.aux is not None:
             self._aux_hessian()
-            return
-        _assemble_parts(self.A, self.J_parts, self.bcs, diagonal=1.0)
+        else:
+            if self.extra is not None:
+                self.extra.update()
+            _assemble_parts(self.A, self.J_parts, self.bcs, diagonal=1.0)
+        if self.extra is not None and self.extra.hessian is not None:
+            self.extra.hessian(self.A)
 
     def _aux_hessian(self) -> None:
         """∇²e = E_uu + E_uz P + (E_uz P)ᵀ + Pᵀ E_zz P (products reuse their sparsity)."""
         self._update_aux()
+        if self.extra is not None:
+            self.extra.update()
         self._assemble_blocks()
         P = self.aux.P_bc
         self.Auz.matMult(P, result=self.C)

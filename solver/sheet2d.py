@@ -95,7 +95,7 @@ from nemablend.forms import energies
 from nemablend.forms import sheet as kin
 from nemablend import compat
 from nemablend.solver.mpiutils import allmax, assemble_scalar, assemble_scalars, print0
-from nemablend.solver.newton import InertiaNewton, NewtonError, NewtonOptions, NewtonResult
+from nemablend.solver.newton import ExtraTerm, InertiaNewton, NewtonError, NewtonOptions, NewtonResult
 
 #: model names of the CLI/demo → (energies model, constrained?, bending?)
 MODELS = {
@@ -110,6 +110,10 @@ MODELS = {
 
 #: curvature discretisations (see the module doc)
 CURVATURES = ("auto", "lifted", "c0ip", "penalty")
+
+#: the AL penalty of det C = 1: "pointwise" (κ/2)(2h)∫g² with the cells' full rule, or "cell-mean"
+#: (κ/2)(2h) Σ_T |T| (P_Q g)_T² (squares of the cell means: the AL fixed point is independent of κ)
+AL_PENALTIES = ("pointwise", "cell-mean")
 
 
 class Sheet2DError(ValueError):
@@ -137,6 +141,7 @@ class Sheet2DOptions:
     lag_tol: float = 1e-9  #: outer-loop tolerance on the lagged state's change (relative)
     inexact_rtol: float = 0.0  #: >0: inner Newton rtol = min(inexact_rtol, constraint violation) (inexact AL)
     multiplier: tuple = ("DG", 0)  #: multiplier space Q of the AL
+    al_penalty: str = "pointwise"  #: a key of :data:`AL_PENALTIES` ("cell-mean" needs the DG0 multiplier)
     prefix: str = "sheet2d_"  #: PETSc options prefix (unique per problem)
     newton: NewtonOptions | None = None
 
@@ -162,6 +167,10 @@ class Sheet2DOptions:
             raise Sheet2DError(f"al_kappa must be positive, got {self.al_kappa}")
         if self.al_kappa_max < self.al_kappa:
             raise Sheet2DError(f"al_kappa_max ({self.al_kappa_max}) must be >= al_kappa ({self.al_kappa})")
+        if self.al_penalty not in AL_PENALTIES:
+            raise Sheet2DError(f"al_penalty must be one of {AL_PENALTIES}, got {self.al_penalty!r}")
+        if self.al_penalty == "cell-mean" and tuple(self.multiplier) != ("DG", 0):
+            raise Sheet2DError(f"al_penalty 'cell-mean' needs the DG0 multiplier (diagonal mass), got {self.multiplier}")
 
 
 def check_mesh(msh) -> None:
@@ -303,7 +312,14 @@ class Sheet2D:
             Q = compat.function_space(msh, opts.multiplier[0], opts.multiplier[1])
             self.Q = Q
             self.lam = dolfinx.fem.Function(Q, name="lambda")
-            E_al = E + (self.lam * self.g + 0.5 * self.kappa * 2 * self.h * self.g ** 2) * dx
+            if opts.al_penalty == "cell-mean":
+                # (κ/2)(2h) Σ_T |T| (P_Q g)²: the forms carry ∫ κ 2h Pg g with Pg = P_Q g a frozen DG0
+                # Function (their derivative is the true gradient); CellMeanPenalty refreshes Pg and adds
+                # the energy correction and the low-rank Hessian (see its doc)
+                self.pg = dolfinx.fem.Function(Q, name="cell_mean_g")
+                E_al = E + (self.lam + self.kappa * 2 * self.h * self.pg) * self.g * dx
+            else:
+                E_al = E + (self.lam * self.g + 0.5 * self.kappa * 2 * self.h * self.g ** 2) * dx
             q, p = ufl.TestFunction(Q), ufl.TrialFunction(Q)
             self._gproj_rhs = compat.form(self.g * q * dx)
             self._mass_Q = compat.form(p * q * ufl.dx(domain=msh))
@@ -408,7 +424,12 @@ class Sheet2D:
         if self._newton is None:
             t0 = time.perf_counter()
             aux = self._lifting() if self.lifted else None
-            self._newton = InertiaNewton(self.E_total, self.y, self.bcs, options=self._newton_opts, aux=aux)
+            extra = None
+            if self.constrained and self.opts.al_penalty == "cell-mean":
+                self._cell_mean = CellMeanPenalty(self)
+                extra = self._cell_mean.term()
+            self._newton = InertiaNewton(self.E_total, self.y, self.bcs, options=self._newton_opts, aux=aux,
+                                         extra=extra)
             self.timings["compile"] = time.perf_counter() - t0
         return self._newton
 
@@ -623,6 +644,87 @@ class Sheet2D:
         if self.constrained:
             self._ksp_Q.destroy()
             self._Mq.destroy()
+        if getattr(self, "_cell_mean", None) is not None:
+            self._cell_mean.destroy()
+
+
+class CellMeanPenalty:
+    r"""The κ-consistent AL penalty ``(c/2) Σ_T |T| (P_T g)²`` of :class:`Sheet2D`, c = κ·2h.
+
+    ``P_T g = b_T/|T|`` with ``b_T = ∫_T g`` (the DG0 projection). With ``Pg`` frozen, the Sheet2D
+    forms carry ``∫ c Pg g``, whose value is ``c Σ_T b_T Pg_T`` (twice the penalty) and whose first
+    derivative ``c Σ_T Pg_T ∫_T Dg[v]`` is the penalty's gradient exactly; so the energy needs the
+    correction ``-(c/2) Σ_T b_T Pg_T`` and the Hessian, besides the frozen-Pg part ``c Σ_T Pg_T ∫_T D²g``
+    the forms give, the Gauss–Newton part ``c Σ_T (1/|T|) (∫_T Dg[v]) (∫_T Dg[w]) = c Bᵀ diag(1/|T|) B``,
+    ``B`` the DG0-test × V-trial matrix of ``∫ q Dg[v]`` (assembled with the bcs: their columns are
+    zero). That part is positive semi-definite, so the inertia certificate keeps its meaning; its
+    sparsity (dofs sharing a cell) is within the Hessian's.
+
+    At ``P_Q g = 0`` the penalty's gradient and its prestress ``c Pg D²g`` vanish: the AL fixed point
+    is the KKT point of E subject to ``P_Q g = 0`` for every κ (with the pointwise ``∫ g²`` it is not).
+    """
+
+    def __init__(self, P: Sheet2D) -> None:
+        self.P = P
+        Q, V = P.Q, P.V
+        q = ufl.TestFunction(Q)
+        self._b_form = P._gproj_rhs  # ∫ g q
+        self._B_form = compat.form(ufl.derivative(P.g * q * P.dx, P.y, ufl.TrialFunction(V)))
+        self.b = dolfinx.fem.petsc.create_vector(self._b_form)
+        self.inv_area = dolfinx.fem.petsc.assemble_vector(compat.form(q * ufl.dx(domain=P.msh)))
+        self.inv_area.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.inv_area.reciprocal()
+        self.pg = compat.petsc_vec(P.pg)
+        self.scale = self.inv_area.duplicate()
+        self.B = dolfinx.fem.petsc.create_matrix(self._B_form)
+        self.Bs = None
+        self.BtB = None
+
+    def c(self) -> float:
+        return float(self.P.kappa.value) * 2 * float(self.P.h.value)
+
+    def update(self) -> None:
+        """b ← ∫_T g, Pg ← b/|T| at the current y."""
+        with self.b.localForm() as loc:
+            loc.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(self.b, self._b_form)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.pg.pointwiseMult(self.b, self.inv_area)
+        self.pg.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+
+    def energy(self) -> float:
+        """``-(c/2) Σ_T b_T Pg_T`` (the forms carry c Σ b Pg; the penalty is half of it)."""
+        return -0.5 * self.c() * self.b.dot(self.pg)
+
+    def penalty(self) -> float:
+        """The penalty ``(c/2) Σ_T |T| (P_T g)²`` at the state of the last :meth:`update`."""
+        return 0.5 * self.c() * self.b.dot(self.pg)
+
+    def hessian(self, A: PETSc.Mat) -> None:
+        """A += c Bᵀ diag(1/|T|) B at the current y (the products reuse their sparsity)."""
+        self.B.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(self.B, self._B_form, bcs=self.P.bcs)
+        self.B.assemble()
+        self.inv_area.copy(self.scale)
+        self.scale.scale(self.c())
+        if self.Bs is None:
+            self.Bs = self.B.duplicate(copy=True)
+        else:
+            self.B.copy(self.Bs, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        self.Bs.diagonalScale(L=self.scale)
+        if self.BtB is None:
+            self.BtB = self.B.transposeMatMult(self.Bs)
+        else:
+            self.B.transposeMatMult(self.Bs, result=self.BtB)
+        A.axpy(1.0, self.BtB, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+
+    def term(self) -> ExtraTerm:
+        return ExtraTerm(update=self.update, energy=self.energy, hessian=self.hessian)
+
+    def destroy(self) -> None:
+        for obj in (self.b, self.inv_area, self.scale, self.B, self.Bs, self.BtB):
+            if obj is not None:
+                obj.destroy()
 
 
 # ====================================================================== diagnostics and the ribbon
