@@ -231,10 +231,12 @@ def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=
     kw = {}
     if v.al_tol is not None:
         kw["al_tol"] = v.al_tol
+    if v.al_kappa_max is not None:
+        kw["al_kappa_max"] = v.al_kappa_max
     opts = Sheet2DOptions(model=SHEET_MODELS[sc.model], h=sc.h, s0=sc.s0,
                           s=sc.s if sc.uniform_activation else sc.s0, degree=q.degree or 2,
                           curvature=q.curvature, quadrature_degree=q.quadrature, al_kappa=v.al_kappa, prefix=prefix,
-                          inexact_rtol=v.inexact_rtol,
+                          inexact_rtol=v.inexact_rtol, al_penalty=v.al_penalty, al_intra_kappa=v.al_intra_kappa,
                           newton=NewtonOptions(max_it=v.max_it, verbose=v.verbose), **kw)
     if sc.domain.kind == "ribbon" and sc.domain.mesh == "structured":
         support = ribbon_support(domain_length(sc))

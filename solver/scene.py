@@ -85,6 +85,9 @@ class Solver:
     max_it: int = 2000  #: Newton iterations per solve
     al_kappa: float = 10.0  #: 2D: first AL penalty (relative to the membrane stiffness)
     al_tol: float | None = None  #: constraint tolerance (None: 1e-9 in 2D, 1e-10 in 3D)
+    al_kappa_max: float | None = None  #: 2D: the largest adaptive AL penalty (None: 1000)
+    al_intra_kappa: float | None = None  #: 2D cell-mean: fixed weight of the intra-cell part of g (None: al_kappa)
+    al_penalty: str = "pointwise"  #: 2D: pointwise ((κ/2)(2h)∫g²) | cell-mean ((κ/2)(2h)Σ|T|(P_Q g)², κ-independent fixed point)
     inexact_rtol: float = 0.0  #: 2D AL: > 0 loosens the inner Newton while the constraint is far off
     verbose: bool = True  #: one progress line per Newton iteration on rank 0
     recheck: bool = False  #: re-assemble the final energy and residual and re-factorise the Hessian (an independent recount of the certificate)
@@ -147,6 +150,10 @@ class Scene:
         for k in ("name", "description", "output"):
             d.pop(k)
         d["solver"].pop("verbose")
+        # keys added later, dropped at their defaults so that earlier scenes keep their hashes
+        for k, default in (("al_kappa_max", None), ("al_intra_kappa", None), ("al_penalty", "pointwise")):
+            if d["solver"].get(k) == default:
+                d["solver"].pop(k)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -348,6 +355,13 @@ def validate(sc: Scene) -> Scene:
     v.max_it = _integer("solver.max_it", v.max_it, minimum=1)
     v.al_kappa = _number("solver.al_kappa", v.al_kappa, positive=True)
     v.al_tol = _number("solver.al_tol", v.al_tol, positive=True, optional=True)
+    v.al_kappa_max = _number("solver.al_kappa_max", v.al_kappa_max, positive=True, optional=True)
+    if v.al_kappa_max is not None and v.al_kappa_max < v.al_kappa:
+        _fail("solver.al_kappa_max", v.al_kappa_max, f"must be >= solver.al_kappa ({v.al_kappa})")
+    _choice("solver.al_penalty", v.al_penalty, ("pointwise", "cell-mean"))
+    v.al_intra_kappa = _number("solver.al_intra_kappa", v.al_intra_kappa, minimum=0.0, optional=True)
+    if v.al_intra_kappa is not None and v.al_intra_kappa > v.al_kappa:
+        _fail("solver.al_intra_kappa", v.al_intra_kappa, f"must be <= solver.al_kappa ({v.al_kappa})")
     v.inexact_rtol = _number("solver.inexact_rtol", v.inexact_rtol, minimum=0.0, maximum=1.0)
     _bool("solver.verbose", v.verbose)
     _bool("solver.recheck", v.recheck)

@@ -112,7 +112,8 @@ MODELS = {
 CURVATURES = ("auto", "lifted", "c0ip", "penalty")
 
 #: the AL penalty of det C = 1: "pointwise" (κ/2)(2h)∫g² with the cells' full rule, or "cell-mean"
-#: (κ/2)(2h) Σ_T |T| (P_Q g)_T² (squares of the cell means: the AL fixed point is independent of κ)
+#: (κ/2)(2h) Σ_T |T| (P_Q g)_T² + (γ/2)(2h)‖g − P_Q g‖² (the adaptive κ acts on the cell means only,
+#: a fixed γ = ``al_intra_kappa`` on the intra-cell part: the AL fixed point is independent of κ)
 AL_PENALTIES = ("pointwise", "cell-mean")
 
 
@@ -142,6 +143,10 @@ class Sheet2DOptions:
     inexact_rtol: float = 0.0  #: >0: inner Newton rtol = min(inexact_rtol, constraint violation) (inexact AL)
     multiplier: tuple = ("DG", 0)  #: multiplier space Q of the AL
     al_penalty: str = "pointwise"  #: a key of :data:`AL_PENALTIES` ("cell-mean" needs the DG0 multiplier)
+    #: "cell-mean": the fixed weight γ of the intra-cell part (g − P_Q g)², relative to 2h; None: al_kappa.
+    #: 0 leaves the intra-cell part free, which the area-preserving f1 (minimal at C = 0 off the
+    #: constraint) does not control: the inner Newton then creeps (measured, docs/solver2d.md)
+    al_intra_kappa: float | None = None
     prefix: str = "sheet2d_"  #: PETSc options prefix (unique per problem)
     newton: NewtonOptions | None = None
 
@@ -169,6 +174,8 @@ class Sheet2DOptions:
             raise Sheet2DError(f"al_kappa_max ({self.al_kappa_max}) must be >= al_kappa ({self.al_kappa})")
         if self.al_penalty not in AL_PENALTIES:
             raise Sheet2DError(f"al_penalty must be one of {AL_PENALTIES}, got {self.al_penalty!r}")
+        if self.al_intra_kappa is not None and not 0 <= self.al_intra_kappa <= self.al_kappa:
+            raise Sheet2DError(f"al_intra_kappa must be in [0, al_kappa = {self.al_kappa}], got {self.al_intra_kappa}")
         if self.al_penalty == "cell-mean" and tuple(self.multiplier) != ("DG", 0):
             raise Sheet2DError(f"al_penalty 'cell-mean' needs the DG0 multiplier (diagonal mass), got {self.multiplier}")
 
@@ -316,8 +323,12 @@ class Sheet2D:
                 # (κ/2)(2h) Σ_T |T| (P_Q g)²: the forms carry ∫ κ 2h Pg g with Pg = P_Q g a frozen DG0
                 # Function (their derivative is the true gradient); CellMeanPenalty refreshes Pg and adds
                 # the energy correction and the low-rank Hessian (see its doc)
+                # = (γ/2)(2h)∫g² + ((κ−γ)/2)(2h)‖P_Q g‖² (∫g² = ‖P_Q g‖² + ‖g − P_Q g‖², same rule)
                 self.pg = dolfinx.fem.Function(Q, name="cell_mean_g")
-                E_al = E + (self.lam + self.kappa * 2 * self.h * self.pg) * self.g * dx
+                gam = opts.al_kappa if opts.al_intra_kappa is None else opts.al_intra_kappa
+                self.gamma = c(gam)
+                E_al = E + ((self.lam + (self.kappa - self.gamma) * 2 * self.h * self.pg) * self.g
+                            + 0.5 * self.gamma * 2 * self.h * self.g ** 2) * dx
             else:
                 E_al = E + (self.lam * self.g + 0.5 * self.kappa * 2 * self.h * self.g ** 2) * dx
             q, p = ufl.TestFunction(Q), ufl.TrialFunction(Q)
@@ -649,7 +660,8 @@ class Sheet2D:
 
 
 class CellMeanPenalty:
-    r"""The κ-consistent AL penalty ``(c/2) Σ_T |T| (P_T g)²`` of :class:`Sheet2D`, c = κ·2h.
+    r"""The cell-mean part ``(c/2) Σ_T |T| (P_T g)²`` of the AL penalty of :class:`Sheet2D`, c = (κ − γ)·2h
+    (the fixed intra-cell weight γ, with ∫g² = ‖P_Q g‖² + ‖g − P_Q g‖², is the plain ``(γ/2)(2h)∫g²`` form).
 
     ``P_T g = b_T/|T|`` with ``b_T = ∫_T g`` (the DG0 projection). With ``Pg`` frozen, the Sheet2D
     forms carry ``∫ c Pg g``, whose value is ``c Σ_T b_T Pg_T`` (twice the penalty) and whose first
@@ -661,7 +673,8 @@ class CellMeanPenalty:
     sparsity (dofs sharing a cell) is within the Hessian's.
 
     At ``P_Q g = 0`` the penalty's gradient and its prestress ``c Pg D²g`` vanish: the AL fixed point
-    is the KKT point of E subject to ``P_Q g = 0`` for every κ (with the pointwise ``∫ g²`` it is not).
+    is the KKT point of E + (γ/2)(2h)‖g − P_Q g‖² subject to ``P_Q g = 0`` for every κ (with the
+    pointwise ``(κ/2)(2h)∫ g²`` its intra-cell part grows with κ).
     """
 
     def __init__(self, P: Sheet2D) -> None:
@@ -681,7 +694,7 @@ class CellMeanPenalty:
         self.BtB = None
 
     def c(self) -> float:
-        return float(self.P.kappa.value) * 2 * float(self.P.h.value)
+        return (float(self.P.kappa.value) - float(self.P.gamma.value)) * 2 * float(self.P.h.value)
 
     def update(self) -> None:
         """b ← ∫_T g, Pg ← b/|T| at the current y."""

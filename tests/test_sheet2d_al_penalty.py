@@ -40,13 +40,17 @@ def test_bad_penalty_names_the_option():
 
     with pytest.raises(Sheet2DError, match="al_penalty must be one of"):
         Sheet2DOptions(al_penalty="centroid").validate()
+    with pytest.raises(Sheet2DError, match="al_intra_kappa must be in"):
+        Sheet2DOptions(al_penalty="cell-mean", al_kappa=10.0, al_intra_kappa=20.0).validate()
     with pytest.raises(Sheet2DError, match="DG0 multiplier"):
         Sheet2DOptions(al_penalty="cell-mean", multiplier=("DG", 1)).validate()
 
 
-def test_cell_mean_penalty_energy_gradient_hessian():
+@pytest.mark.parametrize("intra", [0.0, 100.0])
+def test_cell_mean_penalty_energy_gradient_hessian(intra):
     """On a curved, perturbed state far from the constraint (|P_Q g| ~ 1e-2, so the low-rank term is
-    large) with a non-zero multiplier: (1) the penalty equals (κ/2)(2h) Σ (∫_T g)²/|T| with ∫_T g from a
+    large) with a non-zero multiplier, without and with the intra-cell weight γ: (1) the cell-mean part
+    equals ((κ − γ)/2)(2h) Σ (∫_T g)²/|T| with ∫_T g from a
     degree-10 rule (g is a degree-4 polynomial on a P2 cell: both rules are exact, so 1e-12) and |T|
     from the vertices; (2) gradient and Hessian-vector product against central differences of the
     assembled energy and gradient (truncation O(ε²) ~ 1e-10 relative at ε = 1e-5; tolerance 1e-6);
@@ -56,7 +60,7 @@ def test_cell_mean_penalty_energy_gradient_hessian():
     import dolfinx.fem.petsc
     from petsc4py import PETSc
 
-    ref, P = _problem("cell-mean", prefix="alp_fd_")
+    ref, P = _problem("cell-mean", prefix=f"alp_fd{int(intra)}_", al_intra_kappa=intra)
     P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=5e-2, seed=5)
     # a stretched state (g = det C - 1 = O(1e-2)) and a non-uniform multiplier
     P.y.x.array[:] *= 1.01
@@ -80,7 +84,7 @@ def test_cell_mean_penalty_energy_gradient_hessian():
     # DG0 dof of cell c is c (one dof per cell, no reordering of the cell-wise layout in serial)
     dofs = np.array([Q.dofmap.cell_dofs(c)[0] for c in range(cells)])
     b = bg.array[dofs]
-    pen_ref = 0.5 * float(P.kappa.value) * 2 * P.opts.h * float(np.sum(b ** 2 / area))
+    pen_ref = 0.5 * (float(P.kappa.value) - intra) * 2 * P.opts.h * float(np.sum(b ** 2 / area))
     P._cell_mean.update()
     pen = P._cell_mean.penalty()
     assert pen_ref > 1e-6, pen_ref  # the penalty is not negligible here
@@ -125,3 +129,54 @@ def test_cell_mean_penalty_energy_gradient_hessian():
     for v in (x0, d, g0, Kd, fd_Kd, diff, diff2, bg, *grads):
         v.destroy()
     P.destroy()
+
+
+
+def _refix(penalty: str, intra: float | None, tag: str) -> dict:
+    """Solve with κ from 10 (adaptive); then, at that state and multiplier, the problem with κ = 1000:
+    its residual there, and its solve from the state perturbed by 1e-4 (out of plane, seeded)."""
+    from nemablend.solver.sheet2d import perturbation
+
+    extra = {"al_intra_kappa": intra} if intra is not None else {}
+    ref, A = _problem(penalty, kappa=10.0, prefix=f"alp_a{tag}_", nx=12, ny=2, **extra)
+    A.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
+    ra = A.solve(f"alp {tag} kappa 10")
+    _, B = _problem(penalty, kappa=1000.0, prefix=f"alp_b{tag}_", nx=12, ny=2, **extra)
+    B.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)  # the same support
+    B.y.x.array[:] = A.y.x.array
+    B.y.x.scatter_forward()
+    B.lam.x.array[:] = A.lam.x.array
+    B.lam.x.scatter_forward()
+    B.kappa.value = 1000.0
+    B.update_lifting()
+    res_b = B.newton.residual_norm()
+    ya = A.y.x.array.copy()
+    xyz = B.V.tabulate_dof_coordinates().T
+    B.y.x.array[2::3] += perturbation(xyz, 1e-4, 7, (0.0, ref.ell, 0.0, 1.0))
+    B.y.x.scatter_forward()
+    rb = B.solve(f"alp {tag} kappa 1000")
+    out = {"residual_a": ra.residual_norm, "residual_b_at_a": res_b, "dy": float(np.abs(B.y.x.array - ya).max()),
+           "dE": abs(B.energies()["total"] - A.energies()["total"]) / abs(A.energies()["total"]),
+           "stable": bool(ra.stable and rb.stable), "kappa_a": float(A.kappa.value),
+           "violation": max(A.constraint_residual()["projected_max"], B.constraint_residual()["projected_max"])}
+    A.destroy()
+    B.destroy()
+    return out
+
+
+def test_cell_mean_fixed_point_does_not_depend_on_kappa():
+    """The AL fixed point of the cell-mean penalty is the KKT point of E + (γ/2)(2h)‖g − P_Q g‖² subject
+    to P_Q g = 0, whatever κ. Ribbon segment (12 × 2, h = 0.05, curved, γ = 10): the state and
+    multiplier of the solve with κ from 10 (adaptive) are an equilibrium of the κ = 1000 functional:
+    the residual there is (990·2h) Bᵀ P_Q g with max|P_Q g| ≤ al_tol = 1e-9 and ‖B‖ = O(1), so
+    ≤ 1e-7·O(1), asserted ≤ 1e-6 (measured 5e-8); its solve from that state perturbed by 1e-4 comes
+    back to it (y to 1e-7, E to 1e-9 relative: the AL tolerance moves the state by ~1e-9/stiffness;
+    measured 4e-11 and 1e-12). The pointwise penalty fails both (its intra-cell term κ(g − P_Q g)Dg
+    grows with κ; measured residual 1.25 and a state 0.38 away): asserted residual > 1e-4 and
+    dy > 1e-5, so the check can tell the two apart."""
+    cm = _refix("cell-mean", 10.0, "cm")
+    assert cm["stable"] and cm["violation"] <= 1e-9, cm
+    assert cm["residual_b_at_a"] <= 1e-6, cm
+    assert cm["dy"] <= 1e-7 and cm["dE"] <= 1e-9, cm
+    pw = _refix("pointwise", None, "pw")
+    assert pw["residual_b_at_a"] > 1e-4 and pw["dy"] > 1e-5, pw
