@@ -714,7 +714,10 @@ class CellMeanPenalty:
         return 0.5 * self.c() * self.b.dot(self.pg)
 
     def hessian(self, A: PETSc.Mat) -> None:
-        """A += c Bᵀ diag(1/|T|) B at the current y (the products reuse their sparsity)."""
+        """A += c Bᵀ diag(1/|T|) B at the current y (the products reuse their sparsity); nothing if c = 0
+        (κ = γ: the penalty is the pointwise one)."""
+        if self.c() == 0.0:
+            return
         self.B.zeroEntries()
         dolfinx.fem.petsc.assemble_matrix(self.B, self._B_form, bcs=self.P.bcs)
         self.B.assemble()
