@@ -87,7 +87,7 @@ class Solver:
     al_tol: float | None = None  #: constraint tolerance (None: 1e-9 in 2D, 1e-10 in 3D)
     al_kappa_max: float | None = None  #: 2D: the largest adaptive AL penalty (None: 1000)
     al_intra_kappa: float | None = None  #: 2D cell-mean: fixed weight of the intra-cell part of g (None: al_kappa)
-    al_penalty: str = "pointwise"  #: 2D: pointwise ((κ/2)(2h)∫g²) | cell-mean ((κ/2)(2h)Σ|T|(P_Q g)², κ-independent fixed point)
+    al_penalty: str = "cell-mean"  #: 2D: cell-mean (adaptive κ on the cell means of det C − 1, fixed weight on the rest: κ-independent fixed point) | pointwise ((κ/2)(2h)∫g²)
     inexact_rtol: float = 0.0  #: 2D AL: > 0 loosens the inner Newton while the constraint is far off
     verbose: bool = True  #: one progress line per Newton iteration on rank 0
     recheck: bool = False  #: re-assemble the final energy and residual and re-factorise the Hessian (an independent recount of the certificate)
@@ -151,7 +151,7 @@ class Scene:
             d.pop(k)
         d["solver"].pop("verbose")
         # keys added later, dropped at their defaults so that earlier scenes keep their hashes
-        for k, default in (("al_kappa_max", None), ("al_intra_kappa", None), ("al_penalty", "pointwise")):
+        for k, default in (("al_kappa_max", None), ("al_intra_kappa", None), ("al_penalty", "cell-mean")):
             if d["solver"].get(k) == default:
                 d["solver"].pop(k)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]

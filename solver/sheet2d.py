@@ -57,15 +57,19 @@ Expected rates for P_k: broken-H^2 error O(mesh^{k-1}); the penalty-only variant
 
 The constraint det C = 1 (the paper's model) — augmented Lagrangian
 ---------------------------------------------------------------------
-Outer loop k: minimise ``E_h + \int λ_k g + (κ/2) \int g^2``, ``g = det C - 1``, with the shared
-inertia-controlled Newton (every inner problem is a pure minimisation: 0 negative pivots expected,
-the stability certificate keeps its meaning), then ``λ_{k+1} = λ_k + κ P_Q g`` with P_Q the L2
-projection onto the multiplier space Q (DG0 by default: P2–P0 is an inf-sup stable pair for
-2D incompressibility). At the fixed point ``P_Q g = 0``: the discrete constraint
-``\int_T (det C - 1) = 0`` on every cell holds to the AL tolerance, while ``(κ/2)||g - P_Q g||^2``
-remains as a consistent stabilisation (it vanishes on the exact solution). A pure penalty would
-leave ``g = O(1/κ)``; a saddle-point u–p Newton could not reach the curved branch
-(feasibility-facts.md).
+Outer loop k: minimise ``E_h + \int λ_k g + (γ/2)||g - P_Q g||^2 + (κ/2)||P_Q g||^2`` (all times the
+membrane stiffness 2h), ``g = det C - 1``, with the shared inertia-controlled Newton (every inner
+problem is a pure minimisation: 0 negative pivots expected, the stability certificate keeps its
+meaning), then ``λ_{k+1} = λ_k + κ P_Q g`` with P_Q the L2 projection onto the multiplier space Q
+(DG0: P2–P0 is an inf-sup stable pair for 2D incompressibility). At the fixed point ``P_Q g = 0``:
+the discrete constraint ``\int_T (det C - 1) = 0`` on every cell holds to the AL tolerance, while
+``(γ/2)||g - P_Q g||^2`` remains as a consistent stabilisation (it vanishes on the exact solution).
+The adaptive κ acts on the cell means only (``al_penalty = "cell-mean"``, default; the square of cell
+means is assembled by :class:`CellMeanPenalty`), the weight γ of the intra-cell part is fixed, so the
+fixed point does not depend on κ. ``al_penalty = "pointwise"`` is the earlier ``(κ/2)\int g^2``
+(γ = κ): its fixed point moves with κ, and its prestress ``κ g D²g`` buckled the spiral's flat state
+at κ = 1000 (docs/gallery.md). A pure penalty would leave ``g = O(1/κ)``; a saddle-point u–p Newton
+could not reach the curved branch (feasibility-facts.md).
 
 Rigid motions: a 3-2-1 point support (point A: 3 components; B: the 2 components normal to the
 start chord AB; C: the component normal to the start plane ABC); the constrained values are those
@@ -142,7 +146,7 @@ class Sheet2DOptions:
     lag_tol: float = 1e-9  #: outer-loop tolerance on the lagged state's change (relative)
     inexact_rtol: float = 0.0  #: >0: inner Newton rtol = min(inexact_rtol, constraint violation) (inexact AL)
     multiplier: tuple = ("DG", 0)  #: multiplier space Q of the AL
-    al_penalty: str = "pointwise"  #: a key of :data:`AL_PENALTIES` ("cell-mean" needs the DG0 multiplier)
+    al_penalty: str = "cell-mean"  #: a key of :data:`AL_PENALTIES` ("cell-mean" needs the DG0 multiplier; docs/solver2d.md)
     #: "cell-mean": the fixed weight γ of the intra-cell part (g − P_Q g)², relative to 2h; None: al_kappa.
     #: 0 leaves the intra-cell part free, which the area-preserving f1 (minimal at C = 0 off the
     #: constraint) does not control: the inner Newton then creeps (measured, docs/solver2d.md)

@@ -153,12 +153,14 @@ def test_c0ip_converges_at_theoretical_rate(cylinder_runs):
 @pytest.mark.mpi
 def test_cylinder_same_on_two_ranks(comm):
     """Run the n = 8 cylinder; under mpirun -n 2 compare with the serial value measured here
-    (2.2525002359986e-01 = the serial run's energy, reproduced to 1e-10 by any partition)."""
+    (2.2525000255082e-01 and H2 = 1.5635e-2: the serial run's values with the default cell-mean AL
+    penalty, reproduced to 1e-10 by any partition; the pointwise penalty gave 2.2525002359986e-01 and
+    1.622e-2, 9× farther from the exact 0.22525)."""
     from nemablend.solver.sheet2d import clamped_cylinder
 
     r = clamped_cylinder(8, degree=2, curvature="c0ip", prefix="cyl2d_mpi_")
-    assert abs(r["energy"] - 2.2525002359986e-01) < 2e-10 * 2.25e-01, r["energy"]
-    assert abs(r["H2"] - 1.622e-2) < 1e-5, r["H2"]
+    assert abs(r["energy"] - 2.2525000255082e-01) < 2e-10 * 2.25e-01, r["energy"]
+    assert abs(r["H2"] - 1.5635e-2) < 1e-5, r["H2"]
     assert r["stable"] is True
 
 
