@@ -150,7 +150,7 @@ class Scene:
         for k in ("name", "description", "output"):
             d.pop(k)
         d["solver"].pop("verbose")
-        # keys added later, dropped at their defaults so that earlier scenes keep their hashes
+        # keys added later, dropped at their defaults: a scene that does not set them keeps its earlier hash
         for k, default in (("al_kappa_max", None), ("al_intra_kappa", None), ("al_penalty", "cell-mean")):
             if d["solver"].get(k) == default:
                 d["solver"].pop(k)
