@@ -151,9 +151,11 @@ class Scene:
         for k in ("name", "description", "output"):
             d.pop(k)
         d["solver"].pop("verbose")
-        # keys added later, dropped at their defaults: a scene that does not set them keeps its earlier hash
-        for k, default in (("al_kappa_max", None), ("al_intra_kappa", None), ("al_penalty", "cell-mean")):
-            if d["solver"].get(k) == default:
+        # the AL penalty's keys (added later) define only the paper's constrained model: dropped for the
+        # others, which keep their earlier hash. The paper's model always carries al_penalty, so that a
+        # state computed before the cell-mean default (the pointwise penalty) is never taken for one
+        for k, default in (("al_kappa_max", None), ("al_intra_kappa", None), ("al_penalty", None)):
+            if self.model != "2d-blended" or d["solver"].get(k) == default:
                 d["solver"].pop(k)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 

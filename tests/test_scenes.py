@@ -211,3 +211,14 @@ def test_vertex_director_and_activation_field_reproduce_the_uniform_scene(tmp_pa
     assert abs(_energy(patterned)["energy"]["total"] / e_uni - 1) > 1e-3
     with pytest.raises(scn.SceneError, match="the mesh file has no such vertex data"):
         _energy(scn.load("ribbon-segment", common + ["director.kind=data", "director.data=phi"]))
+
+
+def test_scene_key_separates_the_penalties_of_the_paper_model_only():
+    """The AL penalty defines the paper's constrained model alone: its keys change the hash there
+    (a pointwise-penalty state is never reused as a cell-mean one) and nowhere else."""
+    a = scn.load("ribbon-segment")
+    assert a.model == "2d-blended"
+    assert scn.load("ribbon-segment", ["solver.al_penalty=pointwise"]).key() != a.key()
+    assert scn.load("ribbon-segment", ["solver.al_intra_kappa=5"]).key() != a.key()
+    free = scn.load("ribbon-segment", ["model=2d-blended-free"])
+    assert scn.load("ribbon-segment", ["model=2d-blended-free", "solver.al_penalty=pointwise"]).key() == free.key()
