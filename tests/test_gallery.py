@@ -141,3 +141,22 @@ def test_spiral_demo_serial_and_two_ranks(tmp_path):
                 # the circle-based deficit interpolates the gathered vertices in a fixed (lexicographic)
                 # order, so the partition does not enter (it did: 1e-5 apart on 1 and 2 ranks before)
                 assert abs(r1[key] - r2[key]) <= tol * max(abs(r1[key]), 1.0), (key, r1[key], r2[key])
+
+
+def test_heated_ribbon_curves_towards_its_negative_K_metric():
+    """``ribbon-heated`` (s₀ = ½ → s = 0.2: the ribbon's director with a target metric of K < 0, uniform,
+    K = ρ^(−1/6)(λ₁² − λ₁⁻²) = −0.2321 for the free-thickness model, docs/theory.md) at h = 0.02: the
+    sheet must leave the plane into a saddle-like state whose interior K_h has the metric's sign and
+    approaches it, with small mean curvature (the bending optimum prefers H = 0). Measured here: mean
+    K_h / K = 0.647, H_rms/√(−K) = 0.075; the h-study (docs/validation.md) shows the ratio rising
+    to 0.92 at h = 0.01. Bounds: the ratio in (0.5, 1] (a flat or spherical state fails), H_rms/√(−K) < 0.2."""
+    from nemablend.solver.run import solve
+
+    s = solve(scn.load("ribbon-heated", ["model=2d-blended-free", "h=0.02", "output.fields=false",
+                                         "output.png=false"])).summary
+    assert s["converged"] and s["stable"] is True and s["flat"] is False, (s["failure"], s["stable"])
+    g = s["interior_geometry"]
+    K = g["prediction"]["K"]
+    assert K == pytest.approx(g["K_target_mean"], rel=1e-9) and K < 0  # uniform: the mean is the value
+    assert 0.5 < g["K_h_mean"] / K <= 1.0, g
+    assert g["H_rms"] / math.sqrt(-K) < 0.2, g
