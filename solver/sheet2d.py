@@ -570,16 +570,27 @@ class Sheet2D:
         self._gproj.x.scatter_forward()
         b.destroy()
 
-    def solve(self, label: str = "sheet2d") -> NewtonResult:
+    def solve(self, label: str = "sheet2d", relax: float = 1.0, max_outer: int | None = None) -> NewtonResult:
         """Minimise: outer loop (AL multiplier update and/or lagged C0-IP moment) around the Newton.
 
-        Each outer iteration k: ``y_lag <- y``; the Newton minimises the inner energy; then
+        Each outer iteration k: ``y_lag <- y_lag + relax (y - y_lag)`` (``y_lag <- y`` at the first, and
+        at every one when ``relax = 1``); the Newton minimises the inner energy; then
         ``λ <- λ + κ P_Q g``. Stops when ``max|P_Q g| <= al_tol`` and the lag change
         ``max|y - y_lag| <= lag_tol (1 + max|y|)``. Returns the last Newton result with
         ``iterations`` summed over the outer loop; ``self.outer_history`` records every loop.
+
+        Args:
+            relax: θ of the moment lag. Near the flat-to-curved transition the plain lag (θ = 1) can
+                cycle between two states (measured: the lag change stayed at 2.87e-2 for 40 loops at
+                h = 0.02); θ < 1 makes the fixed point attractive. The fixed point (y_lag = y) and so
+                the solution are the same.
+            max_outer: outer loops allowed (None: ``opts.al_max``).
         Raises:
-            NewtonError: the Newton failed, or the outer loop did not converge in ``al_max`` loops.
+            NewtonError: the Newton failed, or the outer loop did not converge in the loops allowed.
         """
+        if not 0 < relax <= 1:
+            raise Sheet2DError(f"relax must be in (0, 1], got {relax}")
+        n_outer = self.opts.al_max if max_outer is None else max_outer
         newton = self.newton
         lagged = self.bending and self.curvature == "c0ip"
         total_its, hist = 0, []
@@ -591,9 +602,12 @@ class Sheet2D:
             self._project_g()
             viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
         viol_prev = np.inf
-        for k in range(self.opts.al_max):
+        for k in range(n_outer):
             if lagged:
-                self.y_lag.x.array[:] = self.y.x.array
+                if k == 0 or relax == 1.0:
+                    self.y_lag.x.array[:] = self.y.x.array
+                else:
+                    self.y_lag.x.array[:] += relax * (self.y.x.array - self.y_lag.x.array)
                 self.y_lag.x.scatter_forward()
             # inexact outer loop: while the constraint is far off, the inner solve need not be
             # tight (rtol follows the violation); the last loops run at the full tolerance
@@ -630,7 +644,7 @@ class Sheet2D:
                     kap = float(self.kappa.value) * 2 * float(self.h.value)
                 viol_prev = viol
         else:
-            raise NewtonError(f"{label}: outer loop did not converge in {self.opts.al_max} loops "
+            raise NewtonError(f"{label}: outer loop did not converge in {n_outer} loops "
                               f"(max|P_Q(det C - 1)| = {viol:.3e}, lag change {change:.3e})")
         if lagged:  # evaluate the energy of the consistent functional at y_lag = y
             self.y_lag.x.array[:] = self.y.x.array
@@ -974,7 +988,7 @@ def shape_diagnostics(P: Sheet2D, reference=None) -> dict:
 def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curvature: str = "auto",
                      h: float = 0.05, radius: float = 1.0, length: float = 1.5, width: float = 0.5,
                      al_kappa: float = 10.0, quadrature_degree: int | None = None,
-                     prefix: str = "cyl2d_", comm=MPI.COMM_WORLD, **extra) -> dict:
+                     prefix: str = "cyl2d_", comm=MPI.COMM_WORLD, relax: float = 1.0, **extra) -> dict:
     """An isotropic strip (s = s0 = 0, uniform m = e_x) clamped on its whole boundary to the
     cylinder ``g(x, y) = (ρ sin(x/ρ), y, ρ(1 - cos(x/ρ)))`` (positions and slopes).
 
@@ -986,7 +1000,8 @@ def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curv
     ``h f1 + h^3 f3`` with C = I, H = 1/(2ρ), K = 0, a1hat = 1/ρ (from forms.energies).
 
     Returns errors of y − g in L2, H1 (seminorm), broken H2 (seminorm), the energy and its exact
-    value, dofs, iterations and times. ``extra``: further :class:`Sheet2DOptions` fields.
+    value, dofs, iterations and times. ``relax``: the moment lag's θ of :meth:`Sheet2D.solve`.
+    ``extra``: further :class:`Sheet2DOptions` fields.
     """
     import dolfinx.mesh
 
@@ -1005,7 +1020,7 @@ def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curv
     P = Sheet2D(msh, opts, clamp=(ft, 1, g))
     compat.interpolate(P.y, g)  # start: the interpolant of the exact map
     t1 = time.perf_counter()
-    res = P.solve("cylinder")
+    res = P.solve("cylinder", relax=relax)
     t_solve = time.perf_counter() - t1 - P.timings.get("compile", 0.0)  # JIT (first use) excluded
     en = P.energies()
     C = np.eye(2)

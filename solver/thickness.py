@@ -312,49 +312,6 @@ def _shape_2d(P, reference) -> dict:
     return {"ref_xy": ref_xy, "def_xyz": def_xyz, **out}
 
 
-def _solve_2d_damped(P, label: str, relax: float = 0.5, max_outer: int = 200):
-    """``Sheet2D.solve``'s outer loop with a relaxed moment lag ȳ ← ȳ + θ(y − ȳ) (θ = ``relax``).
-
-    Near the flat-to-curved transition the plain lag (θ = 1) can cycle between two states
-    (measured: the lag change stays at 2.87e-2 for 40 loops at h = 0.02); relaxation makes the
-    fixed point attractive. The fixed point is the same (ȳ = y), so the solution is the C0-IP
-    solution of ``Sheet2D``. The AL update is Sheet2D's (λ ← λ + κ·2h·P_Q(det C − 1)).
-    Adapter over Sheet2D's attributes (wish: a ``relax`` option in Sheet2D.solve).
-    """
-    import dataclasses as dc
-
-    from nemablend.solver.mpiutils import allmax
-    from nemablend.solver.newton import NewtonError
-
-    o = P.opts
-    kap = float(P.kappa.value) * 2 * float(P.h.value)
-    its, viol, change = 0, 0.0, 0.0
-    P.y_lag.x.array[:] = P.y.x.array
-    P.y_lag.x.scatter_forward()
-    for k in range(max_outer):
-        res = P.newton.solve(f"{label} outer {k}")
-        its += res.iterations
-        ymax = allmax(float(np.abs(P.y.x.array).max(initial=0.0)), P.comm)
-        change = allmax(float(np.abs(P.y.x.array - P.y_lag.x.array).max(initial=0.0)), P.comm) / (1 + ymax)
-        if P.constrained:
-            P._project_g()
-            viol = allmax(float(np.abs(P._gproj.x.array).max(initial=0.0)), P.comm)
-        if viol <= o.al_tol and change <= o.lag_tol:
-            break
-        if P.constrained and viol > o.al_tol:
-            P.lam.x.array[:] += kap * P._gproj.x.array
-            P.lam.x.scatter_forward()
-        P.y_lag.x.array[:] += relax * (P.y.x.array - P.y_lag.x.array)
-        P.y_lag.x.scatter_forward()
-    else:
-        raise NewtonError(f"{label}: damped outer loop did not converge in {max_outer} loops "
-                          f"(constraint {viol:.3e}, lag change {change:.3e})")
-    print0(f"[{label}] converged after {k + 1} damped outer loops", comm=P.comm)
-    P.y_lag.x.array[:] = P.y.x.array
-    P.y_lag.x.scatter_forward()
-    return dc.replace(res, iterations=its)
-
-
 def solve_2d_point(folder: Path, model: str, h: float, nx: int, ny: int, cfg: StudyConfig,
                    length: float | None = None, comm=MPI.COMM_WORLD) -> dict:
     """Solve a 2D model on the segment (``solver.sheet2d.Sheet2D``; the model's sphere as the start).
@@ -396,7 +353,7 @@ def solve_2d_point(folder: Path, model: str, h: float, nx: int, ny: int, cfg: St
             print0(f"[thickness] {model} h = {h:g}: {e} -> retrying with a damped moment lag", comm=comm)
             damped = True
             try:
-                res = _solve_2d_damped(P, f"{model} h={h:g} damped")
+                res = P.solve(f"{model} h={h:g} damped", relax=0.5, max_outer=200)
             except Exception as e2:  # noqa: BLE001
                 converged, err = False, str(e2)
         else:

@@ -150,6 +150,20 @@ def test_c0ip_converges_at_theoretical_rate(cylinder_runs):
     assert b[2] < 2e-3 and b[1] / b[2] > 4, b
 
 
+def test_damped_moment_lag_reaches_the_same_fixed_point(cylinder_runs):
+    """The relaxed lag (θ = 0.5, the h-study's fallback where the plain lag cycles) has the plain lag's
+    fixed point y_lag = y: on the C0-IP cylinder (n = 8) the energy and the state's error agree with the
+    θ = 1 run within 1e-8 (both stop at a lag change of lag_tol = 1e-9 relative, where the energy is
+    stationary), in more loops."""
+    from nemablend.solver.sheet2d import clamped_cylinder
+
+    ref = cylinder_runs[8]
+    r = clamped_cylinder(8, degree=2, curvature="c0ip", relax=0.5)
+    assert abs(r["energy"] / ref["energy"] - 1) < 1e-8, (r["energy"], ref["energy"])
+    assert abs(r["L2"] - ref["L2"]) < 1e-8 * (1 + ref["L2"]) + 1e-8
+    assert r["outer_loops"] > ref["outer_loops"]
+
+
 @pytest.mark.mpi
 def test_cylinder_same_on_two_ranks(comm):
     """Run the n = 8 cylinder; under mpirun -n 2 compare with the serial value measured here
