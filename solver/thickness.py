@@ -49,7 +49,7 @@ from mpi4py import MPI
 from nemablend.forms import SphereRibbon
 from nemablend.forms.energies import (AREA_PRESERVING, FREE_THICKNESS, kl_profile, min_stretching_density, rho)
 from nemablend.solver.mpiutils import print0
-from nemablend.solver.study import PointStore, fit_slope, loglog_plot, markdown_table, read_midsurface, run_points, surface_distance
+from nemablend.solver.study import PointStore, loglog_plot, markdown_table, read_midsurface, run_points, surface_distance
 
 MODELS_2D = ("2d-blended", "2d-blended-free", "2d-stretch")
 ALL_MODELS = ("3d",) + MODELS_2D
