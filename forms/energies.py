@@ -297,6 +297,30 @@ def bending_density_f3(C: Any, m: Any, H: Any, K: Any, a1hat: Any, s0: Any, s: A
     return f3
 
 
+def bending_optimum_on_negative_K(s0: float, s: float, model: str = AREA_PRESERVING) -> dict:
+    """The pointwise minimum of f3 on the stretching-optimal metric of a director with κ = 1 when
+    s < s0 (so K = (λ1² − λ1⁻²)/√det C < 0: the heated ribbon) and s > 0.
+
+    With K fixed by the metric, ``f3 = A H² + B K − c s (H² − K) sin²2φ`` (docs/theory.md, "The
+    heated ribbon"; c > 0, A − cs > 0): for s > 0 the minimum is at φ = 45° and H = 0, where n is an
+    asymptotic direction (â1 = 0). Returns ``K``, ``f3`` (that minimum: what the two-step minimisation
+    would give per area if a surface realised it everywhere) and ``f3_principal`` (φ = 0, H = 0, for
+    comparison).
+    """
+    import numpy as np
+
+    if not (s < s0 and s > 0):
+        raise ValueError(f"needs 0 < s < s0 (K < 0 and a preferred angle of 45 degrees); got s0 = {s0}, s = {s}")
+    _check_model(model)
+    m = np.array([1.0, 0.0])
+    C = np.asarray(C_optimal(m, s0, s, model), dtype=float)
+    # C_free = ρ^(1/6) C0 = √det C · C0: a uniform dilation divides Gauss's K by it
+    K = (float(lambda1(s0, s)) ** 2 - float(lambda1(s0, s)) ** -2) / float(np.sqrt(np.linalg.det(C)))
+    f3 = float(bending_density_f3(C, m, 0.0, K, 0.0, s0, s, model))
+    k1 = np.sqrt(-K)  # φ = 0: n along the principal direction of κ1 = +√(−K) (H = 0)
+    return {"K": K, "f3": f3, "f3_principal": float(bending_density_f3(C, m, 0.0, K, k1, s0, s, model))}
+
+
 def optimal_fibre_tilt(C: Any, gradJ: Any) -> Any:
     r"""The fibre tilt that minimises the O(h^3) slab energy: ``w = C^{-1} grad J / J**3``.
 

@@ -415,6 +415,36 @@ def test_bending_optimal_angle_when_K_negative(model):
     assert sp.diff(f3H, hh, 2).is_positive
 
 
+@pytest.mark.parametrize("model", MODELS)
+def test_bending_optimum_on_negative_K_is_the_numerical_minimum(model):
+    """``bending_optimum_on_negative_K`` (H = 0, φ = 45°) against a brute-force minimisation of f3 over
+    H and φ on the same metric (scipy, several starts): the same value to 1e-9, at H = 0 and φ = 45°;
+    K equal to Gauss's curvature of the (dilated) C0 by Brioschi's formula is tested above."""
+    from scipy.optimize import minimize
+
+    s0, s = 0.5, 0.2
+    ref = E.bending_optimum_on_negative_K(s0, s, model)
+    m = np.array([1.0, 0.0])
+    C = np.asarray(E.C_optimal(m, s0, s, model), dtype=float)
+    K = ref["K"]
+    J = np.sqrt(np.linalg.det(C))
+    lam = float(E.lambda1(s0, s))
+    assert K == pytest.approx((lam ** 2 - lam ** -2) / J, rel=1e-12) and K < 0
+
+    def f3(p):
+        H, ph = p
+        r = np.sqrt(H * H - K)
+        return float(E.bending_density_f3(C, m, H, K, (H + r) * np.cos(ph) ** 2 + (H - r) * np.sin(ph) ** 2,
+                                          s0, s, model))
+    best = min((minimize(f3, [H0, p0], method="Nelder-Mead", options={"xatol": 1e-12, "fatol": 1e-15})
+                for H0 in (-0.5, 0.0, 0.5) for p0 in (0.1, 0.8, 1.4)), key=lambda r: r.fun)
+    assert best.fun == pytest.approx(ref["f3"], rel=1e-9)
+    assert abs(best.x[0]) < 1e-6 and abs(np.degrees(best.x[1]) % 90 - 45) < 1e-4
+    assert ref["f3_principal"] == pytest.approx(f3([0.0, 0.0]), rel=1e-12) and ref["f3_principal"] > ref["f3"]
+    with pytest.raises(ValueError):
+        E.bending_optimum_on_negative_K(0.5, -0.2, model)
+
+
 def test_flat_spiral_is_a_planar_twist():
     """At alpha_flat the optimal shape is planar, y = dilation r (cos theta', sin theta', 0), with
     the in-plane twist theta' - theta = q ln r, q = lambda1 - 1/lambda1 (closed form from
