@@ -143,20 +143,28 @@ def test_spiral_demo_serial_and_two_ranks(tmp_path):
                 assert abs(r1[key] - r2[key]) <= tol * max(abs(r1[key]), 1.0), (key, r1[key], r2[key])
 
 
-def test_heated_ribbon_curves_towards_its_negative_K_metric():
-    """``ribbon-heated`` (s₀ = ½ → s = 0.2: the ribbon's director with a target metric of K < 0, uniform,
-    K = ρ^(−1/6)(λ₁² − λ₁⁻²) = −0.2321 for the free-thickness model, docs/theory.md) at h = 0.02: the
-    sheet must leave the plane into a saddle-like state whose interior K_h has the metric's sign and
-    approaches it, with small mean curvature (the bending optimum prefers H = 0). Measured here: mean
-    K_h / K = 0.647, H_rms/√(−K) = 0.075; the h-study (docs/validation.md) shows the ratio rising
-    to 0.92 at h = 0.01. Bounds: the ratio in (0.5, 1] (a flat or spherical state fails), H_rms/√(−K) < 0.2."""
-    from nemablend.solver.run import solve
+def test_heated_ribbon_demo_curves_towards_its_negative_K_metric(tmp_path):
+    """``demos/heated_ribbon_study.py --quick`` (``ribbon-heated``: s₀ = ½ → s = 0.2, a uniform target
+    metric of K < 0, K = ρ^(−1/6)(λ₁² − λ₁⁻²) = −0.2321 for the free-thickness model, docs/theory.md;
+    h = 0.02, size 0.1), serially and on 2 ranks: the sheet leaves the plane into a state whose
+    interior K_h has the metric's sign and approaches it, with small mean curvature (the bending
+    optimum prefers H = 0), and c₃ stays below the pointwise bending optimum f₃* there (the metric is
+    not yet reached: 0.65 of K). Measured: K_h/K = 0.652, H_rms/√(−K) = 0.074, c₃ = 0.461 against
+    f₃* = 0.598; the h-study (docs/validation.md) shows K_h/K rising to 0.92 at h = 0.01. Bounds:
+    K_h/K in (0.5, 1] (a flat or spherical state fails), H_rms/√(−K) < 0.2; the same energy on 1 and
+    2 ranks (1e-8 relative, the Newton tolerance)."""
+    from helpers import run_script
 
-    s = solve(scn.load("ribbon-heated", ["model=2d-blended-free", "h=0.02", "output.fields=false",
-                                         "output.png=false"])).summary
-    assert s["converged"] and s["stable"] is True and s["flat"] is False, (s["failure"], s["stable"])
-    g = s["interior_geometry"]
-    K = g["prediction"]["K"]
-    assert K == pytest.approx(g["K_target_mean"], rel=1e-9) and K < 0  # uniform: the mean is the value
-    assert 0.5 < g["K_h_mean"] / K <= 1.0, g
-    assert g["H_rms"] / math.sqrt(-K) < 0.2, g
+    E = {}
+    for nprocs in (1, 2):
+        out = tmp_path / f"np{nprocs}"
+        run_script("demos/heated_ribbon_study.py", ["--quick", "--out", str(out)], nprocs=nprocs, timeout=900)
+        res = json.loads((out / "results.json").read_text())
+        assert (out / "c3.png").is_file() and (out / "tables.md").is_file()
+        (p,) = res["points"]
+        assert p["converged"] and p["stable"] is True and p["flat"] is False, p
+        assert 0.5 < p["K_ratio"] <= 1.0 and p["H_rms_over_sqrt_minus_K"] < 0.2, p
+        assert res["predictions"]["2d-blended-free"] == pytest.approx(0.5984540805644, rel=1e-10)
+        assert p["c3"] < res["predictions"]["2d-blended-free"]
+        E[nprocs] = p["E"]
+    assert E[2] == pytest.approx(E[1], rel=1e-8)
