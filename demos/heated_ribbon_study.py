@@ -43,6 +43,7 @@ def main(argv=None) -> int:
     ap.add_argument("--levels", type=float, nargs="+", default=[1.0], help="in-plane size factors")
     ap.add_argument("--size2d", type=float, default=None, help="2D base size (default: the scene rule 0.5√h)")
     ap.add_argument("--quick", action="store_true", help="a smoke run: h = 0.02, the free-thickness model, size 0.1")
+    ap.add_argument("--analyse-only", action="store_true", help="tables and figure from the stored points only")
     ap.add_argument("--out", default="results/heated")
     a = ap.parse_args(argv)
     if a.quick:
@@ -50,14 +51,16 @@ def main(argv=None) -> int:
     base = scene.load("ribbon-heated")
     cfg = hstudy.SceneStudy(hs=tuple(a.hs), models=tuple(a.models), levels=tuple(a.levels), size2d=a.size2d)
     optimum = {m: energies.bending_optimum_on_negative_K(base.s0, float(base.s), FAMILY[m]) for m in a.models}
-    res = hstudy.run_study(a.out, base, cfg, predictions={m: o["f3"] for m, o in optimum.items()})
+    res = hstudy.run_study(a.out, base, cfg, predictions={m: o["f3"] for m, o in optimum.items()},
+                           analyse_only=a.analyse_only)
     for p in sorted(res["points"], key=lambda p: (p["model"], -p["h"])):
         if "c3" in p:
-            print0(f"{p['model']}, h = {p['h']:g}: c3 = {p['c3']:.4f} (f3* = {optimum[p['model']]['f3']:.4f}), "
-                   f"K_h/K = {p.get('K_ratio') or 0:.3f}, sin^2 2phi = {p.get('sin2_2phi', float('nan')):.3f}, "
+            geo = (f", K_h/K = {p['K_ratio']:.3f}, sin^2 2phi = {p['sin2_2phi']:.3f}"
+                   if p.get("K_ratio") is not None else "")  # the 2D models' interior geometry
+            print0(f"{p['model']}, h = {p['h']:g}: c3 = {p['c3']:.4f} (f3* = {optimum[p['model']]['f3']:.4f}){geo}, "
                    f"{'flat' if p['flat'] else 'curved'}, stable {p['stable']}")
     print0(f"tables and figure in {a.out}/")
-    return 0 if all(p["converged"] for p in res["points"]) else 1
+    return 0 if a.analyse_only or all(p["converged"] for p in res["points"]) else 1
 
 
 if __name__ == "__main__":
