@@ -6,9 +6,6 @@ same two compiled problems (P2 cylinder, c0ip), only the mesh changes.
 """
 from __future__ import annotations
 
-import json
-import sys
-
 import numpy as np
 import pytest
 import ufl
@@ -18,8 +15,6 @@ from nemablend.forms import directors, energies
 from nemablend.forms import sheet as kin
 from nemablend.forms.ribbon import SphereRibbon
 from nemablend import compat
-
-from helpers import run_script
 
 
 def _ribbon_mesh(nx=24, ny=6):

@@ -9,8 +9,6 @@ against the same solve with another penalty κ (it must not move).
 """
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import ufl
