@@ -58,3 +58,39 @@ def ufl_coordinate_2d():
     except (ImportError, AttributeError):
         dom = ufl.Mesh(ufl.VectorElement("Lagrange", ufl.triangle, 1))
     return ufl.SpatialCoordinate(dom)
+
+
+def check_newton_derivatives(N, d, eps: float = 1e-5, rtol: float = 1e-6):
+    """Central differences of an ``InertiaNewton``'s assembled energy and residual at its current x
+    along ``d``: the residual's slope gᵀd and the Hessian's product H d must match them to ``rtol``
+    (truncation O(eps²) ≈ 1e-10 relative at eps = 1e-5). x is restored; returns (fd H d, H d) for
+    further checks (the caller destroys them)."""
+    from petsc4py import PETSc
+
+    x = N.x
+    x0 = x.copy()
+    N._residual()
+    g0 = N.b.copy()
+    N._hessian()
+    Kd = d.duplicate()
+    N.A.mult(d, Kd)
+    vals, grads = [], []
+    for sgn in (1.0, -1.0):
+        x.waxpy(sgn * eps, d, x0)
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        vals.append(N.energy())
+        N._residual()
+        grads.append(N.b.copy())
+    fd_slope, slope = (vals[0] - vals[1]) / (2 * eps), g0.dot(d)
+    assert abs(fd_slope - slope) <= rtol * abs(slope), (fd_slope, slope)
+    fd_Kd = grads[0].copy()
+    fd_Kd.axpy(-1.0, grads[1])
+    fd_Kd.scale(1 / (2 * eps))
+    diff = fd_Kd.copy()
+    diff.axpy(-1.0, Kd)
+    assert diff.norm() <= rtol * Kd.norm(), (diff.norm(), Kd.norm())
+    x0.copy(x)
+    x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+    for v in (x0, g0, diff, *grads):
+        v.destroy()
+    return fd_Kd, Kd

@@ -219,8 +219,7 @@ def test_lifted_hessian_chain_rule_against_finite_differences():
     assembled energy e itself. Free-thickness model (its grad J term makes the density depend on
     z and grad y jointly), a curved non-symmetric state, a direction zero on the 3-2-1 support.
     Truncation error O(eps^2) ~ 1e-10 relative at eps = 1e-5; tolerance 1e-6."""
-    import dolfinx.fem
-    from petsc4py import PETSc
+    from helpers import check_newton_derivatives
 
     from nemablend.solver.newton import NewtonOptions
     from nemablend.solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_support
@@ -230,36 +229,9 @@ def test_lifted_hessian_chain_rule_against_finite_differences():
                           newton=NewtonOptions(verbose=False))
     P = Sheet2D(msh, opts, support=ribbon_support(ref.ell))
     P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=2e-2, seed=3)
-    N = P.newton
-    x = N.x
-    x0 = x.copy()
-    d = N._seed_vector()
-    e0 = N.energy()
-    N._residual()
-    g0 = N.b.copy()
-    N._hessian()
-    Kd = d.duplicate()
-    N.A.mult(d, Kd)
-    eps = 1e-5
-    vals, grads = [], []
-    for sgn in (1.0, -1.0):
-        x.waxpy(sgn * eps, d, x0)
-        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        vals.append(N.energy())
-        N._residual()
-        grads.append(N.b.copy())
-    fd_slope = (vals[0] - vals[1]) / (2 * eps)
-    slope = g0.dot(d)
-    assert abs(fd_slope - slope) <= 1e-6 * abs(slope), (fd_slope, slope, e0)
-    fd_Kd = grads[0].copy()
-    fd_Kd.axpy(-1.0, grads[1])
-    fd_Kd.scale(1 / (2 * eps))
-    diff = fd_Kd.copy()
-    diff.axpy(-1.0, Kd)
-    assert diff.norm() <= 1e-6 * Kd.norm(), (diff.norm(), Kd.norm())
-    # the lifting is the distributional Hessian: on the P2 interpolant of a smooth map it is
-    # within O(mesh) of the exact one, and the jump part is what the broken Hessian misses
-    for v in (x0, d, g0, Kd, fd_Kd, diff, *grads):
+    d = P.newton._seed_vector()
+    fd_Kd, Kd = check_newton_derivatives(P.newton, d)
+    for v in (d, Kd, fd_Kd):
         v.destroy()
     P.destroy()
 

@@ -56,7 +56,7 @@ def test_cell_mean_penalty_energy_gradient_hessian(intra):
     is > 1e4× the tolerance: measured 97 % of the product here)."""
     import dolfinx.fem
     import dolfinx.fem.petsc
-    from petsc4py import PETSc
+    from helpers import check_newton_derivatives
 
     ref, P = _problem("cell-mean", prefix=f"alp_fd{int(intra)}_", al_intra_kappa=intra)
     P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=5e-2, seed=5)
@@ -66,9 +66,7 @@ def test_cell_mean_penalty_energy_gradient_hessian(intra):
     xm = P.msh.geometry.x
     P.lam.interpolate(lambda x: 0.1 + 0.05 * np.sin(3 * x[0]) * np.cos(2 * x[1]))
     N = P.newton
-    x = N.x
-    x0 = x.copy()
-    e0 = N.energy()
+    N.energy()
     # (1) the penalty against an independent evaluation of the cell means
     Q = P.Q
     q = ufl.TestFunction(Q)
@@ -89,31 +87,8 @@ def test_cell_mean_penalty_energy_gradient_hessian(intra):
     assert abs(pen - pen_ref) <= 1e-12 * pen_ref + 1e-15, (pen, pen_ref)
     # (2) gradient and Hessian against central differences
     d = N._seed_vector()
-    N._residual()
-    g0 = N.b.copy()
-    N._hessian()
-    Kd = d.duplicate()
-    N.A.mult(d, Kd)
-    eps = 1e-5
-    vals, grads = [], []
-    for sgn in (1.0, -1.0):
-        x.waxpy(sgn * eps, d, x0)
-        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        vals.append(N.energy())
-        N._residual()
-        grads.append(N.b.copy())
-    fd_slope = (vals[0] - vals[1]) / (2 * eps)
-    slope = g0.dot(d)
-    assert abs(fd_slope - slope) <= 1e-6 * abs(slope), (fd_slope, slope, e0)
-    fd_Kd = grads[0].copy()
-    fd_Kd.axpy(-1.0, grads[1])
-    fd_Kd.scale(1 / (2 * eps))
-    diff = fd_Kd.copy()
-    diff.axpy(-1.0, Kd)
-    assert diff.norm() <= 1e-6 * Kd.norm(), (diff.norm(), Kd.norm())
+    fd_Kd, Kd = check_newton_derivatives(N, d)
     # (3) without the low-rank term the Hessian is wrong
-    x0.copy(x)
-    x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
     hess = N.extra.hessian
     N.extra.hessian = None
     try:
@@ -124,7 +99,7 @@ def test_cell_mean_penalty_energy_gradient_hessian(intra):
     diff2 = fd_Kd.copy()
     diff2.axpy(-1.0, Kd)
     assert diff2.norm() > 1e-2 * fd_Kd.norm(), (diff2.norm(), fd_Kd.norm())
-    for v in (x0, d, g0, Kd, fd_Kd, diff, diff2, bg, *grads):
+    for v in (d, Kd, fd_Kd, diff2, bg):
         v.destroy()
     P.destroy()
 
