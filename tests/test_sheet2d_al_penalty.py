@@ -76,7 +76,8 @@ def test_cell_mean_penalty_energy_gradient_hessian(intra):
     conn = P.msh.geometry.dofmap
     conn = conn.array.reshape(-1, 3) if hasattr(conn, "array") else np.asarray(conn)
     tri = xm[conn[:cells], :2]
-    area = 0.5 * np.abs(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     # DG0 dof of cell c is c (one dof per cell, no reordering of the cell-wise layout in serial)
     dofs = np.array([Q.dofmap.cell_dofs(c)[0] for c in range(cells)])
     b = bg.array[dofs]
