@@ -30,16 +30,19 @@ from nemablend.forms import energies
 from nemablend.solver import hstudy, scene
 from nemablend.solver.mpiutils import print0
 
-#: the family of each 2D model's stretching-optimal metric (the 3D slab approaches the free one)
-FAMILY = {"2d-blended": energies.AREA_PRESERVING, "2d-blended-free": energies.FREE_THICKNESS,
-          "3d": energies.FREE_THICKNESS}
+MODELS = ("2d-blended-free", "2d-blended", "3d")
+
+
+def family(model: str) -> str:
+    """The metric family of a model's stretching optimum (the 3D slab approaches the free one)."""
+    return energies.FREE_THICKNESS if model in scene.FREE_THICKNESS_MODELS else energies.AREA_PRESERVING
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="The heated ribbon (K < 0): the h-study against the pointwise bending "
                                              "optimum (see the module docstring).")
     ap.add_argument("--hs", type=float, nargs="+", default=[0.04, 0.02, 0.014, 0.01, 0.007, 0.005])
-    ap.add_argument("--models", nargs="+", default=["2d-blended-free", "2d-blended"], choices=list(FAMILY))
+    ap.add_argument("--models", nargs="+", default=["2d-blended-free", "2d-blended"], choices=MODELS)
     ap.add_argument("--levels", type=float, nargs="+", default=[1.0], help="in-plane size factors")
     ap.add_argument("--size2d", type=float, default=None, help="2D base size (default: the scene rule 0.5√h)")
     ap.add_argument("--quick", action="store_true", help="a smoke run: h = 0.02, the free-thickness model, size 0.1")
@@ -50,7 +53,7 @@ def main(argv=None) -> int:
         a.hs, a.models, a.levels, a.size2d = [0.02], ["2d-blended-free"], [1.0], a.size2d or 0.1
     base = scene.load("ribbon-heated")
     cfg = hstudy.SceneStudy(hs=tuple(a.hs), models=tuple(a.models), levels=tuple(a.levels), size2d=a.size2d)
-    optimum = {m: energies.bending_optimum_on_negative_K(base.s0, float(base.s), FAMILY[m]) for m in a.models}
+    optimum = {m: energies.bending_optimum_on_negative_K(base.s0, float(base.s), family(m)) for m in a.models}
     res = hstudy.run_study(a.out, base, cfg, predictions={m: o["f3"] for m, o in optimum.items()},
                            analyse_only=a.analyse_only)
     for p in sorted(res["points"], key=lambda p: (p["model"], -p["h"])):

@@ -60,8 +60,7 @@ def _ribbon(sc: Scene):
 
     if sc.domain.kind != "ribbon" or not sc.uniform_activation or not sc.s > sc.s0:
         return None
-    free = sc.model in ("3d", "2d-blended-free", "2d-stretch-free", "2d-blended-free-relaxed")
-    return SphereRibbon(sc.s0, sc.s, model=FREE_THICKNESS if free else AREA_PRESERVING)
+    return SphereRibbon(sc.s0, sc.s, model=FREE_THICKNESS if sc.free_thickness else AREA_PRESERVING)
 
 
 def domain_length(sc: Scene) -> float:
@@ -846,8 +845,7 @@ def _heated_ribbon_geometry(sc: Scene, P) -> dict:
     from nemablend.forms.energies import lambda1, rho
     from nemablend.solver.sheet2d import interior_geometry
 
-    free = sc.model not in ("2d-blended", "2d-stretch")
-    msc = float(rho(sc.s0, sc.s)) ** (1 / 6) if free else 1.0  # C_free = rho^(1/6) C0
+    msc = float(rho(sc.s0, sc.s)) ** (1 / 6) if sc.free_thickness else 1.0  # C_free = rho^(1/6) C0
     lam1 = float(lambda1(sc.s0, sc.s))
     m, L = HEATED_MARGIN, domain_length(sc)
     out = interior_geometry(P, lam1, (m, L - m, m, sc.domain.width - m), metric_scale=msc)

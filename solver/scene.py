@@ -26,6 +26,9 @@ from typing import Any
 #: minimised out, docs/theory.md), their stretching-only parts, and the 3D slab with the paper's
 #: area-preserving mid-surface (``3d-area``, docs/slab3d_area.md)
 MODELS = ("3d", "2d-blended", "2d-blended-free", "2d-stretch", "2d-stretch-free", "2d-blended-free-relaxed", "3d-area")
+#: the models whose stretching-optimal metric is the free-thickness one, C_free = ρ^(1/6) C0 (the 3D
+#: slab approaches it, docs/validation.md); the others (2d-blended, 2d-stretch, 3d-area) keep det C = 1
+FREE_THICKNESS_MODELS = ("3d", "2d-blended-free", "2d-blended-free-relaxed", "2d-stretch-free")
 DOMAINS = ("ribbon", "rectangle", "disk", "annulus", "file")
 DIRECTORS = ("ribbon", "uniform", "defect", "angle", "data")
 CORES = ("hole", "regularised")
@@ -136,6 +139,11 @@ class Scene:
     @property
     def is3d(self) -> bool:
         return self.model in ("3d", "3d-area")
+
+    @property
+    def free_thickness(self) -> bool:
+        """Whether the model's stretching-optimal metric is the free-thickness one (:data:`FREE_THICKNESS_MODELS`)."""
+        return self.model in FREE_THICKNESS_MODELS
 
     @property
     def uniform_activation(self) -> bool:
