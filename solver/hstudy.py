@@ -39,7 +39,6 @@ from nemablend.solver.scene import Scene, validate
 from nemablend.solver.study import PointStore, fit_slope, markdown_table
 
 MODELS = ("3d", "2d-blended-free", "2d-blended-free-relaxed", "2d-blended")
-FREE_FAMILY = ("3d", "2d-blended-free", "2d-blended-free-relaxed", "2d-stretch-free")
 
 
 @dataclasses.dataclass
@@ -145,7 +144,7 @@ def stretching_bound(sc: Scene, n: int = 200) -> tuple[float, float] | None:
     else:
         return None
     s = sc.s if sc.uniform_activation else np.asarray(parse_field(sc.s, name="s").numpy(X, Y), dtype=float)
-    family = FREE_THICKNESS if sc.model in FREE_FAMILY else AREA_PRESERVING
+    family = FREE_THICKNESS if sc.free_thickness else AREA_PRESERVING
     f1 = np.broadcast_to(min_stretching_density(sc.s0, s, family), X.shape)
     return float(np.sum(w * f1)), float(np.sum(w))
 
@@ -237,7 +236,7 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
             if a and b and "E" in a and "E" in b:
                 gaps.append({"model": m, "h": h, "gap_per_area": (a["E"] - b["E"]) / a["A"],
                              "gap_over_h3": (a["E"] - b["E"]) / (a["A"] * h ** 3)})
-    for m in {g["model"] for g in gaps}:
+    for m in sorted({g["model"] for g in gaps}):  # a set: sorted, so results.json is the same on every run
         g = [x for x in gaps if x["model"] == m]
         fits[m] = fit_slope([x["h"] for x in g], [x["gap_per_area"] for x in g], finest=3)
     # E − hF₁ ≈ C h^p: p = 3 where the stretching-optimal metric is reached with bounded bending;
