@@ -39,7 +39,7 @@ from .energies import (AREA_PRESERVING, MODELS, C_optimal, bending_density_f3,
                        lambda1 as _lambda1, min_stretching_density, rho as _rho)
 
 __all__ = ["DefectCone", "spiral_director", "alpha_flat_deg", "charge_gaussian_curvature",
-           "econe_small_excess", "econe_elastica", "fit_cone", "fold_spectrum", "gauss_bonnet_measure"]
+           "econe_small_excess", "econe_elastica", "econe_measure", "fit_cone", "fold_spectrum", "gauss_bonnet_measure"]
 
 #: |c_tt - 1| below which a defect is reported as flat
 FLAT_TOL = 1e-12
@@ -173,6 +173,42 @@ class DefectCone:
         sb = self.c_tt
         cb = np.sqrt(max(1 - sb * sb, 0.0))
         return np.stack([Rg * sb * ct, Rg * sb * st, -z_sign * Rg * cb], -1)
+
+    def econe(self, n: int = 2) -> dict:
+        """:func:`econe_elastica` of this defect's excess angle with ``n`` folds (computed once)."""
+        if self.kind != "excess cone":
+            raise ValueError(f"an e-cone needs an excess angle (this defect is a {self.kind})")
+        cache = self.__dict__.setdefault("_econes", {})
+        if int(n) not in cache:
+            cache[int(n)] = econe_elastica(-self.deficit, int(n))
+        return cache[int(n)]
+
+    def econe_shape(self, x: Any, y: Any, n: int = 2) -> np.ndarray:
+        """The isometric n-fold e-cone of an excess-angle defect (``kind == "excess cone"``):
+        ``R_g(r) gamma(c_tt theta')``, with ``gamma`` the closed spherical curve of
+        :func:`econe_elastica` (length ``2 pi c_tt``, parametrised by arc length), its symmetry axis
+        along ``e_z`` and a mirror plane through ``theta' = 0``.  Every circle ``r`` keeps its
+        optimal length and every radial line its optimal length: the metric is the model's
+        optimum exactly (up to the polygonal interpolation of ``gamma``), so the stretching is
+        minimal, and the bending is the n-fold e-cone's.  ``(N, 3)``.
+        """
+        ec = self.econe(n)
+        pts, axis = np.asarray(ec["points"]), np.asarray(ec["axis"])
+        # rotation taking the axis to e_z and the first point (s = 0, on a mirror plane) to the x-z plane
+        e3 = axis / np.linalg.norm(axis)
+        p0 = pts[0] - (pts[0] @ e3) * e3
+        e1 = p0 / np.linalg.norm(p0)
+        Rot = np.array([e1, np.cross(e3, e1), e3])
+        g = pts @ Rot.T
+        x, y = np.broadcast_arrays(np.ravel(x), np.ravel(y))
+        r = np.hypot(x, y)
+        th = np.mod(self.azimuth(r, np.arctan2(y, x)), 2 * np.pi)
+        u = th / (2 * np.pi) * len(g)  # arc-length index: the curve's length is 2 pi c_tt = the total angle
+        i0 = np.floor(u).astype(int) % len(g)
+        w = (u - np.floor(u))[:, None]
+        gam = (1 - w) * g[i0] + w * g[(i0 + 1) % len(g)]
+        gam /= np.linalg.norm(gam, axis=1)[:, None]
+        return self.geodesic_radius(r)[:, None] * gam
 
     # -- curvatures and energies -----------------------------------------------------------------
     def curvatures(self, r: Any) -> dict:
@@ -327,7 +363,8 @@ def econe_elastica(excess: float, n: int = 2, modes: int = 6, steps: int = 400) 
     Returns ``{"n", "kappa_g2", "amplitude"`` (max latitude of the generators about the plane
     perpendicular to the symmetry axis), ``"min_gap"`` (smallest distance on the sphere
     between points of the curve more than a quarter period apart: ~0 means self-contact),
-    ``"coefficients", "success"}``.
+    ``"coefficients", "axis"`` (the symmetry axis), ``"points"`` (the curve, uniform in arc length
+    from ``s = 0``), ``"success"}``.
     """
     from scipy.optimize import minimize
 
@@ -374,7 +411,7 @@ def econe_elastica(excess: float, n: int = 2, modes: int = 6, steps: int = 400) 
     far = np.abs((idx[:, None] - idx[None, :] + N // 2) % N - N // 2) > steps // 4
     dist = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
     return {"n": n, "kappa_g2": energy(c), "amplitude": float(np.max(np.abs(lat - lat.mean()))),
-            "min_gap": float(np.min(dist[far])), "coefficients": c,
+            "min_gap": float(np.min(dist[far])), "coefficients": c, "axis": axis,
             "closure_residual": float(abs(closure(c))), "success": bool(res.success), "points": pts}
 
 
@@ -441,6 +478,53 @@ def fold_spectrum(theta: np.ndarray, height: np.ndarray, nmax: int = 8) -> dict:
     c, *_ = np.linalg.lstsq(A, z, rcond=None)
     amp = np.r_[abs(c[0]), np.hypot(c[1::2], c[2::2])]
     return {"amplitudes": amp, "n_folds": int(2 + np.argmax(amp[2:]))}
+
+
+def econe_measure(ref_xy: np.ndarray, def_xyz: np.ndarray, a: float, b: float, harmonics: int = 12,
+                  nmax: int = 8) -> dict:
+    """The generalised cone through a computed mid-surface, measured in the annulus ``a < r < b``
+    (reference radii about the defect at the origin): its apex, its spherical curve and the folds.
+
+    On every cone of a defect metric the geodesic distance from the tip is proportional to the
+    reference radius (``R_g = dilation r/sqrt(c_tt)``), so the sheet is ``y = apex + r G(theta)``
+    with ``G`` periodic.  ``apex`` and a Fourier series of ``G`` (``harmonics`` terms, fewer if the annulus has fewer than 6 vertices per
+    term) are fitted to
+    the vertices by linear least squares; ``gamma = G/|G|`` is the cone's curve on the unit sphere,
+    its symmetry axis the normal of the plane through the centre that fits it best (an e-cone's curve
+    oscillates about a great circle), and the latitude ``asin(gamma . axis)`` on a uniform angle grid
+    gives the folds (:func:`fold_spectrum`) and their amplitude, to compare with
+    :func:`econe_elastica` (``amplitude``: the largest latitude).
+
+    Returns ``{"apex", "axis", "n_folds", "amplitudes"`` (Fourier amplitudes of the latitude, rad),
+    ``"latitude_max"`` (the largest |latitude| about its mean, rad), ``"fit_rms"`` (rms distance of
+    the vertices from the fitted cone: 0 on a generalised cone), ``"points"}``.
+    """
+    ref_xy, def_xyz = np.asarray(ref_xy, float), np.asarray(def_xyz, float)
+    r = np.hypot(ref_xy[:, 0], ref_xy[:, 1])
+    sel = (r > a) & (r < b)
+    M = int(min(harmonics, sel.sum() // 6))  # at least 3 points per unknown of each coordinate's fit
+    if M < 4:
+        raise ValueError(f"only {int(sel.sum())} vertices in the annulus {a:g} < r < {b:g} (need 24)")
+
+    def basis(th: np.ndarray) -> np.ndarray:
+        k = np.arange(1, M + 1)
+        return np.hstack([np.ones((len(th), 1)), np.cos(np.outer(th, k)), np.sin(np.outer(th, k))])
+
+    th, rr, Y = np.arctan2(ref_xy[sel, 1], ref_xy[sel, 0]), r[sel], def_xyz[sel]
+    B = basis(th) * rr[:, None]
+    A = np.hstack([np.ones((len(th), 1)), B])  # the same design for each coordinate: apex_i + r G_i(theta)
+    coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
+    apex, cG = coef[0], coef[1:]
+    fit_rms = float(np.sqrt(np.mean(np.sum((A @ coef - Y) ** 2, 1))))
+    grid = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+    G = basis(grid) @ cG
+    g = G / np.linalg.norm(G, axis=1)[:, None]
+    _, v = np.linalg.eigh(g.T @ g)
+    axis = v[:, 0]
+    lat = np.arcsin(np.clip(g @ axis, -1, 1))
+    fs = fold_spectrum(grid, lat, nmax)
+    return {"apex": apex, "axis": axis, "n_folds": fs["n_folds"], "amplitudes": fs["amplitudes"],
+            "latitude_max": float(np.max(np.abs(lat - lat.mean()))), "fit_rms": fit_rms, "points": int(sel.sum())}
 
 
 def gauss_bonnet_measure(ref_xy: np.ndarray, def_xyz: np.ndarray, a: float, b: float,

@@ -28,6 +28,7 @@ and scales ∂/∂x₃ = h⁻¹∂/∂ζ, so one mesh and one compiled form serv
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -300,14 +301,24 @@ def graded_levels(length: float, size: float, edge_size: float, grading_length: 
 
 
 def disk_triangulation(radius: float = 1.0, size: float = 0.1,
-                       size_field: Callable[[float, float], float] | None = None, comm=None) -> Triangulation:
-    """Unstructured gmsh triangulation of the disk of the given radius centred at the origin (rank 0)."""
+                       size_field: Callable[[float, float], float] | None = None, comm=None,
+                       symmetry: int = 0) -> Triangulation:
+    """Unstructured gmsh triangulation of the disk of the given radius centred at the origin (rank 0).
+
+    ``symmetry = n >= 2``: the triangulation is invariant under the dihedral group D_n (the rotations
+    by 2π/n and the reflections in the lines at angles kπ/n): the sector 0 ≤ θ ≤ π/n is meshed and
+    reflected and rotated into the disk (:func:`dihedral_copies`).
+    """
     comm = _comm(comm)
     if radius <= 0 or size <= 0:
         raise MeshError(f"disk: radius and size must be positive (got {radius}, {size})")
     if comm.rank != 0:
         return _empty()
-    p, t = _gmsh_surface("disk", lambda occ: occ.addDisk(0, 0, 0, radius, radius), size, size_field)
+    if symmetry:
+        p, t = _gmsh_surface("disk", lambda occ: _sector(occ, radius, 0.0, symmetry), size, size_field)
+        p, t = dihedral_copies(p, t, symmetry)
+    else:
+        p, t = _gmsh_surface("disk", lambda occ: occ.addDisk(0, 0, 0, radius, radius), size, size_field)
     tri = check_triangulation(Triangulation(p, t), "disk")
     tri.edge_tags = np.full(len(tri.edges), DISK_EDGES["rim"], dtype=np.int32)
     tri.edge_names = dict(DISK_EDGES)
@@ -315,7 +326,8 @@ def disk_triangulation(radius: float = 1.0, size: float = 0.1,
 
 
 def annulus_triangulation(outer: float = 1.0, inner: float = 0.5, size: float = 0.1,
-                          size_field: Callable[[float, float], float] | None = None, comm=None) -> Triangulation:
+                          size_field: Callable[[float, float], float] | None = None, comm=None,
+                          symmetry: int = 0) -> Triangulation:
     """Unstructured gmsh triangulation of the annulus inner ≤ |x| ≤ outer centred at the origin (rank 0).
 
     Boundary edges are tagged :data:`ANNULUS_EDGES`: ``rim`` (outer circle) and ``hole`` (inner circle).
@@ -326,6 +338,7 @@ def annulus_triangulation(outer: float = 1.0, inner: float = 0.5, size: float = 
         outer, inner: the radii (0 < inner < outer).
         size: target edge length (the largest size where ``size_field`` is given).
         size_field: local target size as a function of (x, y) (grading, e.g. toward the hole).
+        symmetry: n >= 2 for a D_n-invariant triangulation (as in :func:`disk_triangulation`), 0: none.
     """
     comm = _comm(comm)
     if not (inner > 0 and outer > inner and size > 0):
@@ -336,7 +349,11 @@ def annulus_triangulation(outer: float = 1.0, inner: float = 0.5, size: float = 
     def add(occ):
         occ.cut([(2, occ.addDisk(0, 0, 0, outer, outer))], [(2, occ.addDisk(0, 0, 0, inner, inner))])
 
-    p, t = _gmsh_surface("annulus", add, size, size_field)
+    if symmetry:
+        p, t = _gmsh_surface("annulus", lambda occ: _sector(occ, outer, inner, symmetry), size, size_field)
+        p, t = dihedral_copies(p, t, symmetry)
+    else:
+        p, t = _gmsh_surface("annulus", add, size, size_field)
     tri = check_triangulation(Triangulation(p, t), "annulus")
     radii = np.linalg.norm(tri.points, axis=1)
     rho = 0.5 * (radii[tri.edges[:, 0]] + radii[tri.edges[:, 1]])
@@ -346,6 +363,46 @@ def annulus_triangulation(outer: float = 1.0, inner: float = 0.5, size: float = 
     tri.edge_tags = np.where(on_rim, ANNULUS_EDGES["rim"], ANNULUS_EDGES["hole"]).astype(np.int32)
     tri.edge_names = dict(ANNULUS_EDGES)
     return tri
+
+
+def _sector(occ, outer: float, inner: float, n: int) -> None:
+    """The sector 0 ≤ θ ≤ π/n of the disk (inner = 0) or annulus, as one OCC surface."""
+    if n < 2:
+        raise MeshError(f"symmetry: n must be at least 2 (got {n})")
+    phi, R = math.pi / n, 2.0 * outer  # the wedge's far edge lies at 2R cos(φ/2) > R for φ ≤ π/2
+    pts = [occ.addPoint(0, 0, 0), occ.addPoint(R, 0, 0), occ.addPoint(R * math.cos(phi), R * math.sin(phi), 0)]
+    wedge = occ.addPlaneSurface([occ.addCurveLoop([occ.addLine(pts[0], pts[1]), occ.addLine(pts[1], pts[2]),
+                                                   occ.addLine(pts[2], pts[0])])])
+    disk = [(2, occ.addDisk(0, 0, 0, outer, outer))]
+    if inner > 0:
+        disk, _ = occ.cut(disk, [(2, occ.addDisk(0, 0, 0, inner, inner))])
+    occ.intersect(disk, [(2, wedge)])
+
+
+def dihedral_copies(points: np.ndarray, triangles: np.ndarray, n: int, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """The D_n-invariant triangulation made from one of the sector 0 ≤ θ ≤ π/n: the sector and its
+    mirror image in the x axis, rotated by 2πk/n (k < n); vertices that coincide on the seams (to
+    ``tol`` times the extent) are merged. Orientation is kept counter-clockwise."""
+    p, t = np.asarray(points, float), np.asarray(triangles, np.int64)
+    halves = [(p, t), (p * np.array([1.0, -1.0]), t[:, ::-1])]
+    P, T, off = [], [], 0
+    for k in range(n):
+        c, s_ = math.cos(2 * math.pi * k / n), math.sin(2 * math.pi * k / n)
+        Rk = np.array([[c, -s_], [s_, c]])
+        for q, u in halves:
+            P.append(q @ Rk.T)
+            T.append(u + off)
+            off += len(q)
+    P, T = np.vstack(P), np.vstack(T)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(P).query_pairs(tol * max(float(np.abs(P).max()), 1e-300), output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(P), len(P)))
+    _, label = connected_components(graph, directed=False)
+    _, first = np.unique(label, return_index=True)
+    return P[first], label[T]
 
 
 #: cell types of a file that read_triangulation accepts besides triangles (boundary lines, points)

@@ -148,8 +148,8 @@ def triangulation(sc: Scene, comm, size: float):
     if m.kind == "defect" and m.core == "hole":
         inner = max(inner, m.core_radius)
     if inner > 0:
-        return meshes.annulus_triangulation(d.radius, inner, size, comm=comm)
-    return meshes.disk_triangulation(d.radius, size, comm=comm)
+        return meshes.annulus_triangulation(d.radius, inner, size, comm=comm, symmetry=d.symmetry or 0)
+    return meshes.disk_triangulation(d.radius, size, comm=comm, symmetry=d.symmetry or 0)
 
 
 def mesh_2d(sc: Scene, comm, size: float | None = None) -> tuple[Any, dict]:
@@ -325,12 +325,16 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     run = active_run(outdir)
     if run is not None:
         run.phase, run.start = "solve", start
-    if start == "sphere":
-        ref = _ribbon(sc)
-        P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=pert, seed=seed)
-        if P.constrained:  # the zone's own multiplier (λ = 0 made the second AL loop repeat the first: docs/performance.md)
-            P.lam.x.array[:] = ref.zone_multiplier(sc.h)
-            P.lam.x.scatter_forward()
+    if start in ("sphere", "econe"):  # a closed-form state at the target activation, no continuation
+        if start == "sphere":
+            ref = _ribbon(sc)
+            P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=pert, seed=seed)
+            if P.constrained:  # the zone's own multiplier (λ = 0 made the second AL loop repeat the first: docs/performance.md)
+                P.lam.x.array[:] = ref.zone_multiplier(sc.h)
+                P.lam.x.scatter_forward()
+        else:
+            cone, n = _defect_cone(sc), sc.start.folds or 2
+            P.set_start(lambda x: cone.econe_shape(x[0], x[1], n).T, perturb=pert, seed=seed)
         try:
             res = P.solve(sc.name)
         except NewtonError as err:
@@ -527,11 +531,16 @@ def _defect_reference(sc: Scene):
     if not (sc.output.reference and m.kind == "defect" and m.charge == 1 and d.kind in ("disk", "annulus")
             and sc.uniform_activation and math.hypot(*m.center) < 1e-12):
         return None
+    return _defect_cone(sc)
+
+
+def _defect_cone(sc: Scene):
+    """The closed-form cone (or e-cone) of the scene's +1 defect, in the scene's 2D model's metric."""
     from nemablend.forms.defects import DefectCone
     from nemablend.forms.energies import AREA_PRESERVING, FREE_THICKNESS
 
     em = AREA_PRESERVING if sc.model in ("2d-blended", "2d-stretch") else FREE_THICKNESS
-    return DefectCone(sc.s0, float(sc.s), m.alpha_deg, model=em)
+    return DefectCone(sc.s0, float(sc.s), sc.director.alpha_deg, model=em)
 
 
 def measurement_annulus(sc: Scene) -> tuple[float, float]:
@@ -552,7 +561,7 @@ def _cone_diagnostics(sc: Scene, cone, ref_xy: np.ndarray, def_xyz: np.ndarray, 
     state the curvature bookkeeping of the annulus (``gauss_bonnet``: ``∫K dA`` ≈ 0 and the deficit
     ``2π − ∮k_g`` from the geodesic curvature and from the circles' lengths, against the predicted
     ``2π(1 − c_θθ)``; :func:`nemablend.forms.defects.gauss_bonnet_measure`)."""
-    from nemablend.forms.defects import fit_cone, fold_spectrum, gauss_bonnet_measure
+    from nemablend.forms.defects import econe_measure, fit_cone, gauss_bonnet_measure
 
     pred = cone.summary()
     a, b = measurement_annulus(sc)
@@ -586,19 +595,28 @@ def _cone_diagnostics(sc: Scene, cone, ref_xy: np.ndarray, def_xyz: np.ndarray, 
         out["gauss_bonnet"] = {"error": str(err)}
     if flat:
         return out
+    if pred["kind"] != "cone":  # excess angle: the generalised cone's curve, its folds and their amplitude
+        try:
+            ec = econe_measure(ref_xy, def_xyz, a, b)
+        except ValueError as err:
+            out["econe"] = {"error": str(err)}
+            return out
+        n = ec["n_folds"]
+        ideal = cone.econe(n)
+        out["econe"] = {"n_folds": n, "latitude_max_deg": float(np.degrees(ec["latitude_max"])),
+                        "latitude_max_predicted_deg": float(np.degrees(ideal["amplitude"])),
+                        "latitude_amplitudes": [float(v) for v in ec["amplitudes"]], "fit_rms": ec["fit_rms"],
+                        "kappa_g2_predicted": ideal["kappa_g2"]}
+        if inner > 0:  # the isometric n-fold e-cone of the sheet with a hole is admissible: E_min <= h f1min A + this
+            out["econe"]["bending_ideal"] = (sc.h ** 3 * pred["bending_coefficient_k3"] / (4 * cone.J)
+                                             * math.log(d.radius / inner) * ideal["kappa_g2"])
+        return out
     fit = fit_cone(def_xyz[sel])
     out["half_angle_deg"] = float(np.degrees(fit["half_angle"]))
     out["fit_rms"] = float(fit["rms"])
-    if pred["kind"] == "cone":
-        out["half_angle_error_deg"] = out["half_angle_deg"] - pred["half_angle_deg"]
-        if "deficit_length" in out["gauss_bonnet"]:  # the same cone measured by its angle
-            out["gauss_bonnet"]["deficit_of_fitted_angle"] = float(2 * np.pi * (1 - np.sin(fit["half_angle"])))
-    else:  # excess angle: the folds around the middle circle, height along the fitted axis
-        ring = sel & (np.abs(r - 0.5 * (a + b)) < 0.25 * (b - a))
-        th = np.arctan2(ref_xy[ring, 1], ref_xy[ring, 0])
-        z = (def_xyz[ring] - fit["apex"]) @ fit["axis"]
-        fs = fold_spectrum(th, z)
-        out["folds"] = {"n_folds": fs["n_folds"], "amplitudes": [float(v) for v in fs["amplitudes"]]}
+    out["half_angle_error_deg"] = out["half_angle_deg"] - pred["half_angle_deg"]
+    if "deficit_length" in out["gauss_bonnet"]:  # the same cone measured by its angle
+        out["gauss_bonnet"]["deficit_of_fitted_angle"] = float(2 * np.pi * (1 - np.sin(fit["half_angle"])))
     return out
 
 

@@ -32,7 +32,7 @@ FREE_THICKNESS_MODELS = ("3d", "2d-blended-free", "2d-blended-free-relaxed", "2d
 DOMAINS = ("ribbon", "rectangle", "disk", "annulus", "file")
 DIRECTORS = ("ribbon", "uniform", "defect", "angle", "data")
 CORES = ("hole", "regularised")
-STARTS = ("auto", "flat", "sphere", "lift2d")
+STARTS = ("auto", "flat", "sphere", "lift2d", "econe")
 SCENE_DIR = Path(__file__).resolve().parent / "scenes"
 
 
@@ -57,6 +57,7 @@ class Domain:
     size: float | None = None  #: in-plane element size; None: the scene's length-scale rule (docs/scenes.md)
     cells: list | None = None  #: ribbon/rectangle, 2D models: structured [nx, ny] cells (overrides size)
     mesh: str = "structured"  #: ribbon/rectangle: "structured" or "gmsh"
+    symmetry: int | None = None  #: disk/annulus: n >= 2 for a D_n-invariant mesh (a sector reflected and rotated); None: none
 
 
 @dataclasses.dataclass
@@ -99,7 +100,8 @@ class Solver:
 
 @dataclasses.dataclass
 class Start:
-    kind: str = "auto"  #: auto | flat | sphere | lift2d (auto: the scene's best known start)
+    kind: str = "auto"  #: auto | flat | sphere | lift2d | econe (auto: the scene's best known start)
+    folds: int | None = None  #: econe: the number of folds n of the isometric e-cone start (None: 2)
     perturbation: float | None = None  #: amplitude of the seeded out-of-plane perturbation (None: 1e-3 2D, 1e-2 3D)
     seed: int | None = None  #: seed of the perturbation (None: 2026 in 2D, 1 in 3D)
 
@@ -313,6 +315,9 @@ def validate(sc: Scene) -> Scene:
         if d.kind == "ribbon" and d.cells[0] % 2:
             _fail("domain.cells", d.cells, "nx must be even on the ribbon (the support uses the vertex column x = ℓ/2)")
     _choice("domain.mesh", d.mesh, ("structured", "gmsh"))
+    d.symmetry = _integer("domain.symmetry", d.symmetry, minimum=2, optional=True)
+    if d.symmetry is not None and (d.symmetry > 12 or d.kind not in ("disk", "annulus")):
+        _fail("domain.symmetry", d.symmetry, "a D_n-invariant mesh is made for disk and annulus domains, 2 <= n <= 12")
     if d.kind == "file":
         _string("domain.path", d.path)
         if not d.path:
@@ -382,6 +387,13 @@ def validate(sc: Scene) -> Scene:
     st.seed = _integer("start.seed", st.seed, minimum=0, optional=True)
     if st.kind == "sphere" and not (d.kind == "ribbon" and m.kind == "ribbon" and sc.uniform_activation):
         _fail("start.kind", st.kind, "the sphere start is the ribbon's closed-form zone (ribbon domain and director, uniform s)")
+    st.folds = _integer("start.folds", st.folds, minimum=2, optional=True)
+    if st.folds is not None and st.folds > 12:
+        _fail("start.folds", st.folds, "must be at most 12")
+    if st.folds is not None and st.kind != "econe":
+        _fail("start.folds", st.folds, "is the number of folds of the econe start (start.kind = \"econe\")")
+    if st.kind == "econe":
+        _check_econe(sc)
     if st.kind == "lift2d" and sc.model != "3d":
         _fail("start.kind", st.kind, "lift2d (a 2D solve lifted into the slab) is a start of model 3d")
     sc.continuation.step = _number("continuation.step", sc.continuation.step, positive=True)
@@ -399,6 +411,23 @@ def validate(sc: Scene) -> Scene:
     if sc.is3d and d.kind == "ribbon" and d.cells is not None:
         _fail("domain.cells", d.cells, "3D slabs are sized by domain.size (structured prisms split into tetrahedra)")
     return sc
+
+
+def _check_econe(sc: Scene) -> None:
+    """The e-cone start is the isometric n-fold state of an excess-angle +1 defect (2D, uniform s)."""
+    d, m = sc.domain, sc.director
+    if sc.is3d:
+        _fail("start.kind", "econe", "the e-cone start is a start of the 2D models")
+    if not (d.kind in ("disk", "annulus") and m.kind == "defect" and m.charge == 1
+            and abs(m.center[0]) + abs(m.center[1]) == 0 and sc.uniform_activation):
+        _fail("start.kind", "econe", "needs a disk or annulus with a +1 defect director at the origin and uniform s")
+    from nemablend.forms.energies import lambda1
+
+    l2, a = float(lambda1(sc.s0, float(sc.s))) ** 2, math.radians(m.alpha_deg)
+    c_tt = l2 * math.cos(a) ** 2 + math.sin(a) ** 2 / l2
+    if c_tt <= 1 + 1e-9:
+        _fail("start.kind", "econe", f"needs an excess angle (the circles' length ratio c_tt = {c_tt:.6g} must exceed 1: "
+              "a radial director with s < s0, or a spiral past its flat angle)")
 
 
 def _check_expression(key: str, text: Any) -> None:

@@ -140,3 +140,30 @@ def test_bad_parameters():
     assert graded.num_triangles == 2 * 2 * 3
     with pytest.raises(MeshError, match="y_levels"):
         meshes.rectangle_triangulation(1.0, 1.0, y_levels=[0, 0.5, 0.9])
+
+
+@pytest.mark.parametrize("n, inner", [(2, 0.05), (3, 0.05), (5, 0.0)])
+def test_dihedral_meshes_are_invariant(n, inner):
+    """``symmetry = n``: the vertex set maps onto itself under the rotation by 2π/n and the reflection
+    in the x axis (to round-off), every triangle is counter-clockwise and the area is that of a
+    domain whose circles are inscribed polygons (within π size²/6 per circle, the annulus
+    docstring's bound) — so the copies neither overlap nor leave gaps; both circles are tagged."""
+    from scipy.spatial import cKDTree
+
+    size = 0.25
+    tri = (meshes.annulus_triangulation(1.0, inner, size, symmetry=n) if inner
+           else meshes.disk_triangulation(1.0, size, symmetry=n))
+    p, t = tri.points, tri.triangles
+    c, s = np.cos(2 * np.pi / n), np.sin(2 * np.pi / n)
+    tree = cKDTree(p)
+    assert tree.query(p @ np.array([[c, -s], [s, c]]).T)[0].max() < 1e-12
+    assert tree.query(p * np.array([1.0, -1.0]))[0].max() < 1e-12
+    d1, d2 = p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]
+    signed = 0.5 * (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    assert signed.min() > 0
+    exact = np.pi * (1.0 - inner ** 2)
+    assert abs(signed.sum() - exact) < np.pi * size ** 2 / 6 * (2 if inner else 1)
+    radii = np.linalg.norm(p[tri.edges].mean(axis=1), axis=1)
+    names = {v: k for k, v in tri.edge_names.items()}
+    assert {names[int(g)] for g in tri.edge_tags} == ({"rim", "hole"} if inner else {"rim"})
+    assert np.all(radii[tri.edge_tags == tri.edge_names["rim"]] > 0.9)

@@ -56,6 +56,28 @@ def test_bad_keys_are_refused_with_one_line_naming_key_and_value(sets, fragment)
     assert "\n" not in msg
 
 
+@pytest.mark.parametrize("name, sets, fragment", [
+    ("cone", ["start.kind=econe"], "needs an excess angle (the circles' length ratio c_tt = 0.816497 must exceed 1"),
+    ("anticone", ["start.kind=econe", "model=3d"], "the e-cone start is a start of the 2D models"),
+    ("anticone", ["start.kind=econe", "s=x"], "needs a disk or annulus with a +1 defect"),
+    ("anticone", ["start.folds=3"], "'start.folds' = 3: is the number of folds of the econe start"),
+    ("anticone", ["start.kind=econe", "start.folds=1"], "'start.folds' = 1: must be >= 2"),
+    ("anticone", ["domain.symmetry=13"], "'domain.symmetry' = 13: a D_n-invariant mesh"),
+    ("ribbon", ["domain.symmetry=2"], "'domain.symmetry' = 2: a D_n-invariant mesh is made for disk and annulus"),
+])
+def test_econe_start_and_symmetric_mesh_keys(name, sets, fragment):
+    """The e-cone start needs an excess-angle +1 defect (the cone's c_tt = λ1² = 0.816497 at s0 = ½,
+    s = 0, the gallery's sin β, is refused by its value); folds and symmetry are checked before
+    anything is built."""
+    with pytest.raises(scn.SceneError) as info:
+        scn.load(name, sets)
+    msg = str(info.value)
+    assert fragment in msg, msg
+    assert "\n" not in msg
+    ok = scn.load("anticone", ["start.kind=econe", "start.folds=3", "domain.symmetry=3"])
+    assert (ok.start.folds, ok.domain.symmetry) == (3, 3)
+
+
 def test_disk_scenes_check_their_geometry():
     with pytest.raises(scn.SceneError, match="'director.core_radius' = 2.0: must be smaller than domain.radius"):
         scn.load("cone", ["director.core_radius=2.0"])

@@ -351,6 +351,55 @@ def test_econe_elastica():
     assert e[2]["min_gap"] > 0.1  # no self-contact at this excess
 
 
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("alpha, n", [(90.0, 2), (90.0, 3), (70.0, 2)])
+def test_econe_shape_is_an_isometry_of_the_optimal_metric(model, alpha, n):
+    """The e-cone start: its metric (central differences of the map) is the model's optimal metric
+    C_optimal at random points of the sheet (radial anticone and a spiral past alpha_flat = 54.7 deg,
+    where theta' = theta + q ln r winds), to the polygonal interpolation of the spherical curve
+    (800 points per period: ~(2 pi/800)^2 ~ 6e-5); its height on a circle has n folds."""
+    c = DefectCone(0.5, 0.0, alpha, model=model)
+    assert c.kind == "excess cone"
+    r = RNG.uniform(0.2, 0.9, 60)
+    t = RNG.uniform(0, 2 * np.pi, 60)
+    x, y, e = r * np.cos(t), r * np.sin(t), 1e-6
+    Yx = (c.econe_shape(x + e, y, n) - c.econe_shape(x - e, y, n)) / (2 * e)
+    Yy = (c.econe_shape(x, y + e, n) - c.econe_shape(x, y - e, n)) / (2 * e)
+    C = np.array([[np.sum(Yx * Yx, 1), np.sum(Yx * Yy, 1)], [np.sum(Yx * Yy, 1), np.sum(Yy * Yy, 1)]])
+    assert np.abs(C.transpose(2, 0, 1) - c.C_target(x, y)).max() < 2e-4
+    th = np.linspace(0, 2 * np.pi, 240, endpoint=False)
+    z = c.econe_shape(0.5 * np.cos(th), 0.5 * np.sin(th), n)[:, 2]
+    assert fold_spectrum(th, z)["n_folds"] == n
+    with pytest.raises(ValueError):
+        DefectCone(0.5, 0.0, 0.0, model=model).econe_shape(x, y, n)  # a cone has no e-cone
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_econe_measure_recovers_a_rigidly_moved_econe(n):
+    """On the exact n-fold e-cone (econe_shape) moved by a random rotation and translation and
+    sampled at scattered vertices, econe_measure finds the apex (to 1e-4), the fold number and the
+    largest latitude of econe_elastica's curve (its independent output, to 0.01 deg: the fit's
+    12 harmonics against the curve's 800-point polygon), with a fit residual at that polygon's level."""
+    from scipy.spatial.transform import Rotation
+
+    from nemablend.forms.defects import econe_measure
+
+    c = DefectCone(0.5, 0.0, 90.0)
+    rng = np.random.default_rng(n)
+    r, t = np.sqrt(rng.uniform(0.05 ** 2, 1, 3000)), rng.uniform(0, 2 * np.pi, 3000)
+    xy = np.c_[r * np.cos(t), r * np.sin(t)]
+    shift = np.array([0.3, -0.2, 1.0])
+    Y = c.econe_shape(xy[:, 0], xy[:, 1], n) @ Rotation.random(random_state=n).as_matrix().T + shift
+    m = econe_measure(xy, Y, 0.3, 0.8)
+    assert np.abs(m["apex"] - shift).max() < 1e-4
+    assert m["n_folds"] == n
+    amp = c.econe(n)["amplitude"]  # econe_elastica's curve, independent of the fit
+    assert np.degrees(abs(m["latitude_max"] - amp)) < 0.01
+    assert m["fit_rms"] < 1e-3
+    with pytest.raises(ValueError, match="vertices in the annulus"):
+        econe_measure(xy[:20], Y[:20], 0.3, 0.8)
+
+
 def test_fold_spectrum():
     """Recovers the dominant n >= 2 and its amplitude from scattered ring samples (n = 1 tilt and
     a constant offset are ignored)."""
