@@ -48,7 +48,7 @@ def main() -> None:
     opts = Sheet2DOptions(model=a.model, h=a.h_stable, s0=0.5, s=1.0, degree=2, prefix="c2d",
                           newton=NewtonOptions(verbose=False, max_it=400))
     fb = FlatBranch2D(msh, opts, ribbon_support(L))
-    print0(f"2D {a.model}, ribbon {L:.4g} x 1, {a.nx} x {a.ny} cells, {fb.num_dofs()} dofs")
+    print0(f"2D {a.model}, ribbon {L:.4g} x 1, {a.nx} x {a.ny} cells, {fb.dofs()['y']} dofs")
     fb.continuation_s(1.0)
     states = []
 
@@ -64,7 +64,7 @@ def main() -> None:
     if res["bracket"] is None:
         raise SystemExit("no bracket: flat is stable (or unstable) over the whole range searched")
     lo, hi = res["bracket"]
-    out = {"model": a.model, "length": L, "cells": [a.nx, a.ny], "degree": 2, "dofs": fb.num_dofs(),
+    out = {"model": a.model, "length": L, "cells": [a.nx, a.ny], "degree": 2, "dofs": fb.dofs()["y"],
            "ranks": comm.size, "h_critical_bracket": [lo, hi], "h_critical": float(np.sqrt(lo * hi)),
            "states": sorted(states, key=lambda d: d["h"]), "wall_time_s": time.perf_counter() - t0}
     print0(f"critical thickness ({a.model}): h_c in [{lo:.5g}, {hi:.5g}]  ({out['wall_time_s']:.0f} s)", comm=comm)

@@ -88,7 +88,7 @@ def series(model: str, ny: int, hs: list[float], max_it: int) -> None:
         egi = egregium_norms(P, ref.lambda1, exclude_top=0.1, metric_scale=msc)
         Eref = ref.energy(h)
         f1A, f3A = Eref["stretching"] / h, Eref["bending"] / h ** 3
-        row = {"model": model, "nx": nx, "ny": ny, "h": h, "dofs": P.num_dofs(), "newton_iterations": res.iterations,
+        row = {"model": model, "nx": nx, "ny": ny, "h": h, "dofs": P.dofs()["y"], "newton_iterations": res.iterations,
                "wall_s": wall, "stable": res.stable, "negative_pivots": res.negative_eigenvalues,
                "energy": en["total"], "energy_per_area": en["total"] / A,
                "f1_h": en["total"] / (h * A), "f1_exact": f1A / A,

@@ -150,7 +150,7 @@ def edge_coefficients(size: float = 0.25, h: float = 0.1, degree: int = 2) -> di
                                                     prefix=f"edge{int(L)}{int(100 * th)}_"))
         p.start_flat()
         st = p.continuation_s(1.0, step=0.25)
-        E = p.energy()
+        E = p.energies()["total"]
         out["runs"].append({"L": L, "theta": th, "energy": E, "coef_per_area_h2": (E - h * f1p * L) / h ** 2,
                             "stable": bool(st[-1].stable), "mid": p.mid_residual()})
         p.destroy()

@@ -78,7 +78,7 @@ def interpolate_state(src, dst) -> dict:
     dst.s.value = float(src.s.value)
     dst.set_h(float(src.h.value))
     dst._rigid_normalise()  # the support points of the two meshes differ: move onto dst's support
-    return {"wall_time": time.perf_counter() - t0, "energy_after": dst.energy()}
+    return {"wall_time": time.perf_counter() - t0, "energy_after": dst.energies()["total"]}
 
 
 def column_index(prob):
@@ -135,7 +135,7 @@ def run_sheet2d(ny: int, h: float) -> dict:
     f1 = float(min_stretching_density(0.5, 1.0, "free-thickness"))
     rec = {"config": {"model": "2d", "mesh": "uniform", "size": 1.0 / ny, "L": ref.ell, "h": h, "curv": "lifted",
                       "cells": [nx, ny], "start": "sphere"},
-           "dofs": P.num_dofs(), "setup_s": 0.0, "solve_s": wall, "newton_iterations": res.iterations, "al_outer": 1,
+           "dofs": P.dofs()["y"], "setup_s": 0.0, "solve_s": wall, "newton_iterations": res.iterations, "al_outer": 1,
            "stable": res.stable, "negative_eigenvalues": res.negative_eigenvalues, "energy": E,
            "energy_excess": E - h * f1 * ref.ell, "R_vert": fs["radius"], "rms_vert": fs["rms"],
            "end_gap": end_gap(xv[:, :2], yv, 0.0, ref.ell), "curvature2d": "lifted", **radii(pts, Yg, ref.ell)}
@@ -224,7 +224,7 @@ def main() -> None:
             load_state(prob, a.prev_state)
             prev = (float(prob.h.value), prob.u.x.array.copy(), prob.lam.x.array.copy())
         load_state(prob, a.base_state)
-        print(f"loaded {a.base_state}: h = {float(prob.h.value):g}, E = {prob.energy():.12e}", flush=True)
+        print(f"loaded {a.base_state}: h = {float(prob.h.value):g}, E = {prob.energies()['total']:.12e}", flush=True)
         for h in [float(v) for v in a.hlist.split(",")]:
             hc = float(prob.h.value)
             cur = (hc, prob.u.x.array.copy(), prob.lam.x.array.copy())
@@ -243,7 +243,7 @@ def main() -> None:
                 used = "none"
             prob.set_h(h)
             prob._rigid_normalise()
-            print(f"h {hc:g} -> {h:g}, predictor {used}: E = {prob.energy():.12e}", flush=True)
+            print(f"h {hc:g} -> {h:g}, predictor {used}: E = {prob.energies()['total']:.12e}", flush=True)
             al0 = prob.al_iterations
             res = prob.solve_step(f"h={h:.4g}")
             now = time.perf_counter()
@@ -265,7 +265,7 @@ def main() -> None:
         setup = time.perf_counter() - t0
         if a.base_state:
             load_state(prob, a.base_state)
-            print(f"loaded {a.base_state}: E = {prob.energy():.12e}", flush=True)
+            print(f"loaded {a.base_state}: E = {prob.energies()['total']:.12e}", flush=True)
         else:
             t1 = time.perf_counter()
             run = solve_ribbon(prob, "lift2d", lift2d_size=a.size2d)
@@ -310,7 +310,7 @@ def main() -> None:
             prob.newton.opts.max_it = a.max_it
         setup = time.perf_counter() - t0
         info = interpolate_state(src, prob)
-        src_E = src.energy()
+        src_E = src.energies()["total"]
         src.destroy()
         print(f"interpolated from size {float(z['size']):g} (E = {src_E:.12e}): E = {info['energy_after']:.12e} "
               f"({info['wall_time']:.1f} s)", flush=True)

@@ -13,6 +13,7 @@ import numpy as np
 from mpi4py import MPI
 
 from nemablend.solver.newton import NewtonOptions
+from nemablend.solver.problem import last_solve
 from nemablend.solver.slab3d import SlabError, SlabProblem
 
 
@@ -70,8 +71,8 @@ def sheet2d_ribbon(length: float, h: float, s0: float, s: float, size: float, co
         res = P.solve("lift2d sheet")
     wall = time.perf_counter() - t1
     rec = {"model": "2d-blended-free", "curvature": getattr(P, "curvature", opts.curvature), "cells": cells,
-           "dofs": P.num_dofs(), "newton_iterations": res.iterations,
-           "outer_loops": len(getattr(P, "outer_history", [])), "stable": res.stable,
+           "dofs": P.dofs()["y"], "newton_iterations": res.iterations,
+           "outer_loops": len(last_solve(P.history)), "stable": res.stable,
            "negative_eigenvalues": res.negative_eigenvalues, "energy": P.energies()["total"],
            "wall_time_setup": t_setup, "wall_time_solve": wall}
     return P, rec
@@ -140,7 +141,7 @@ def sheet2d_paper_ribbon(length: float, h: float, s0: float, s: float, nx: int, 
     P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
     t1 = time.perf_counter()
     res = P.solve(f"2d {model}")
-    rec = {"model": f"2d-{model}", "cells": [nx + nx % 2, ny], "dofs": P.num_dofs(),
+    rec = {"model": f"2d-{model}", "cells": [nx + nx % 2, ny], "dofs": P.dofs()["y"],
            "newton_iterations": res.iterations, "stable": res.stable,
            "negative_eigenvalues": res.negative_eigenvalues, "energies": P.energies(),
            "constraint_residual": P.constraint_residual(),

@@ -317,6 +317,7 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     """Start, continuation and certificate of a 2D problem; returns the run record."""
     from nemablend.solver import continuation as cont
     from nemablend.solver.newton import NewtonError
+    from nemablend.solver.problem import last_solve
 
     start = _start_kind(sc)
     pert = 1e-3 if sc.start.perturbation is None else sc.start.perturbation
@@ -336,6 +337,7 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
         except NewtonError as err:
             rec["failure"] = _failure(1, "s", float(sc.s), err, None)
             return rec
+        rec["outer_loops"] = last_solve(P.history)
         rec["steps"] = [_step_record("s", float(sc.s), res.iterations, res.stable, res.negative_eigenvalues,
                                      res.energy, converged=bool(res.converged))]
         rec["result"] = res
@@ -357,6 +359,7 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     def step():
         r = P.solve(f"{sc.name} {name}={float(param.value):.4g}")
         results.append(r)
+        rec["outer_loops"] = last_solve(P.history)  # of the last successful solve
         return r
 
     done, kw = continuation_setup(sc, run, param, name, target, named, comm)
@@ -399,7 +402,7 @@ def _lift2d(sc: Scene, prob, comm) -> dict:
     res = rec["result"]
     t1 = time.perf_counter()
     lift = prob.start_from_sheet(P.y)
-    out = {"model": "2d-blended-free", "cells": info.get("cells"), "dofs": P.num_dofs(),
+    out = {"model": "2d-blended-free", "cells": info.get("cells"), "dofs": P.dofs()["y"],
            "newton_iterations": res.iterations, "stable": res.stable, "energy": P.energies()["total"],
            "wall_time_solve": t1 - t0, "lift": {**lift, "wall_time": time.perf_counter() - t1}}
     P.destroy()
@@ -749,7 +752,7 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
         P = sheet_problem(sc, msh, comm, vertex_source=_vertex_director(sc, msh, minfo))
     print0(f"[{sc.name}] model {sc.model}, h = {sc.h}, s0 = {sc.s0} -> s = {sc.s}, P{P.opts.degree}, "
            f"{minfo.get('cells') or ''}{' cells' if 'cells' in minfo else 'size ' + format(minfo.get('size'), '.3g')}, "
-           f"{P.num_dofs()} dofs", comm=comm)
+           f"{P.dofs()['y']} dofs", comm=comm)
     t_solve = time.perf_counter()
     rec = _solve_sheet(sc, P, outdir, comm)
     wall = time.perf_counter() - t_solve
@@ -774,7 +777,7 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
         reference = None
         extra: dict = {}
         if P.constrained:
-            extra["augmented_lagrangian"] = getattr(P, "al_history", [])
+            extra["augmented_lagrangian"] = rec.get("outer_loops", [])
         if ribbon is not None:
             E_ref = ribbon.energy(sc.h)
             # a segment [0, L] of the zone: the densities are uniform in x, the energies scale with the area
@@ -817,7 +820,7 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
                                            title=f"{sc.name}: {sc.model}, h = {sc.h}: {color}", comm=comm,
                                            triangles=_plot_triangles(minfo.get("tri"), ref_xy, comm))
                 files["png"] = f"{sc.name}.png"
-    dofs = {"y": P.num_dofs(), **({"lambda": P.Q.dofmap.index_map.size_global} if P.constrained else {})}
+    dofs = P.dofs()
     extra["newton_timings"] = P.newton.timings
     extra["mesh"] = {k: v for k, v in minfo.items() if k != "tri"}
     summary = _summary(sc, comm, dofs=dofs, timer=timer, rec=rec, energy=en, constraint=cons, shape=shape,

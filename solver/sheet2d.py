@@ -237,7 +237,7 @@ def perturbation(x: np.ndarray, amplitude: float, seed: int, bbox: tuple[float, 
 
 
 class Sheet2D:
-    """A 2D blended-sheet problem on a flat triangle mesh of S.
+    """A 2D blended-sheet problem on a flat triangle mesh of S (the interface :class:`solver.problem.Problem`).
 
     Args:
         msh: 2D triangle mesh of the reference domain S (in the plane z = 0).
@@ -259,6 +259,9 @@ class Sheet2D:
         opts.validate()
         check_mesh(msh)
         self.msh, self.opts, self.comm = msh, opts, msh.comm
+        #: one record per outer loop of every solve (:class:`solver.problem.Problem`)
+        self.history: list[dict] = []
+        self._n_solves = 0
         t0 = time.perf_counter()
         k = opts.degree
         self.qdeg = opts.quadrature_degree or 2 * k
@@ -577,7 +580,7 @@ class Sheet2D:
         at every one when ``relax = 1``); the Newton minimises the inner energy; then
         ``λ <- λ + κ P_Q g``. Stops when ``max|P_Q g| <= al_tol`` and the lag change
         ``max|y - y_lag| <= lag_tol (1 + max|y|)``. Returns the last Newton result with
-        ``iterations`` summed over the outer loop; ``self.outer_history`` records every loop.
+        ``iterations`` summed over the outer loop; ``self.history`` records every loop.
 
         Args:
             relax: θ of the moment lag. Near the flat-to-curved transition the plain lag (θ = 1) can
@@ -593,7 +596,8 @@ class Sheet2D:
         n_outer = self.opts.al_max if max_outer is None else max_outer
         newton = self.newton
         lagged = self.bending and self.curvature == "c0ip"
-        total_its, hist = 0, []
+        total_its = 0
+        solve_index, self._n_solves = self._n_solves, self._n_solves + 1
         self.kappa.value = self.opts.al_kappa  # every solve starts from the smallest penalty
         kap = float(self.kappa.value) * 2 * float(self.h.value)
         viol = change = 0.0
@@ -624,9 +628,10 @@ class Sheet2D:
             if self.constrained:
                 self._project_g()
                 viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
-            hist.append({"outer": k, "newton_iterations": res.iterations, "projected_max": viol,
-                         "kappa": float(self.kappa.value),
-                         "lag_change": change, "energy": res.energy, "stable": res.stable})
+            self.history.append({"solve": solve_index, "label": label, "outer": k,
+                                 "newton_iterations": res.iterations, "projected_max": viol,
+                                 "kappa": float(self.kappa.value),
+                                 "lag_change": change, "energy": res.energy, "stable": res.stable})
             print0(f"[{label}] outer {k}: {res.iterations} Newton its, max|P_Q(det C - 1)| = {viol:.3e}, "
                    f"lag change {change:.3e}", comm=self.comm)
             if viol <= self.opts.al_tol and change <= self.opts.lag_tol:
@@ -649,8 +654,6 @@ class Sheet2D:
         if lagged:  # evaluate the energy of the consistent functional at y_lag = y
             self.y_lag.x.array[:] = self.y.x.array
             self.y_lag.x.scatter_forward()
-        self.outer_history = hist
-        self.al_history = hist
         return dataclasses.replace(res, iterations=total_its)
 
     # ------------------------------------------------------------------ results
@@ -662,8 +665,12 @@ class Sheet2D:
         tot = assemble_scalar(self._E_phys, self.comm)
         return {"total": tot, "stretching": st, "bending": be, "interior_penalty_terms": tot - st - be}
 
-    def num_dofs(self) -> int:
-        return self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
+    def dofs(self) -> dict[str, int]:
+        """Global unknowns by field: ``y`` (its scalar components) and, with det C = 1, the multiplier ``lambda``."""
+        out = {"y": self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs}
+        if self.constrained:
+            out["lambda"] = self.Q.dofmap.index_map.size_global
+        return out
 
     def destroy(self) -> None:
         if self._newton is not None:
@@ -933,8 +940,9 @@ class FlatBranch2D:
                 "newton_iterations": r.iterations, "energy": fl.energies()["total"],
                 "wall_time": time.perf_counter() - t0}
 
-    def num_dofs(self) -> int:
-        return self.flat.num_dofs()
+    def dofs(self) -> dict[str, int]:
+        """The unknowns of the flat-subspace problem (:meth:`Sheet2D.dofs`; the full problem has the same)."""
+        return self.flat.dofs()
 
     def destroy(self) -> None:
         for q in self.P.values():
@@ -1035,7 +1043,7 @@ def clamped_cylinder(n: int, degree: int = 2, penalty: float | None = None, curv
         return float(np.sqrt(assemble_scalar(compat.form(ufl.inner(expr, expr) * dxq), comm)))
 
     out = {"n": n, "degree": degree, "penalty": float(P.sigma.value), "curvature": curvature,
-           "dofs": P.num_dofs(), "newton_iterations": res.iterations, "outer_loops": len(P.outer_history),
+           "dofs": P.dofs()["y"], "newton_iterations": res.iterations, "outer_loops": len(P.history),
            "stable": res.stable, "energy": en["total"], "energy_bending_cells": en["bending"],
            "energy_exact": area * (h * f1 + h ** 3 * f3), "bending_exact": area * h ** 3 * f3,
            "L2": norm(e), "H1": norm(ufl.grad(e)), "H2": norm(ufl.grad(ufl.grad(e))),

@@ -194,7 +194,8 @@ def eval_on_other_mesh(f: dolfinx.fem.Function, points: np.ndarray, comm) -> np.
 
 
 class SlabProblem:
-    """The slab over a mesh from ``meshes.slab_3d`` (scaled thickness coordinate, h = 1).
+    """The slab over a mesh from ``meshes.slab_3d`` (scaled thickness coordinate, h = 1); the interface
+    :class:`solver.problem.Problem`.
 
     Args:
         md: ``meshes.MeshData`` of the slab (``md.h`` must be 1: the physical h is ``opts.h``).
@@ -277,7 +278,9 @@ class SlabProblem:
                              escape_saddles=False)
         self.newton = InertiaNewton(self.energy_parts, self.u, self.bcs, options=opts)
         self.lam.x.array[:] = 2.0  # the pressure of the stress-free reference at s = s0 (∂W/∂F = 2I)
+        #: one record per AL outer loop of every solve (:class:`solver.problem.Problem`)
         self.history: list[dict] = []
+        self._n_solves = 0
         self.al_iterations = 0
         self._mirror = None  # the Newton on the mirror-symmetric subspace (built on first use)
 
@@ -540,9 +543,10 @@ class SlabProblem:
         return self.comm.bcast(out, root=0)
 
     # ------------------------------------------------------------------ solves
-    def energy(self) -> float:
-        """∫ F(C) dV at the current u (the physical energy; constraint terms excluded)."""
-        return assemble_scalar(self.E, self.comm)
+    def energies(self) -> dict[str, float]:
+        """``total``: ∫ F(C) dV at the current u (the physical energy; constraint terms excluded). One
+        assembly: the density has no stretching/bending split (that is the 2D models')."""
+        return {"total": assemble_scalar(self.E, self.comm)}
 
     def centroid_J(self) -> np.ndarray:
         """The constraint quantity per cell (local DG0 array) that the AL drives to 1: J at the centroid (P2),
@@ -612,7 +616,7 @@ class SlabProblem:
         self.lam.x.array[:] -= float(self.kappa.value) * (self._Jc - 1.0)
         self.lam.x.scatter_forward()
 
-    def solve_al(self, label: str = "", mirror: bool = False) -> NewtonResult:
+    def solve(self, label: str = "", mirror: bool = False) -> NewtonResult:
         """Inner Newton solves and outer multiplier updates until every discrete constraint
         (:meth:`constraint_violations`) is ≤ al_tol — the one AL loop of every slab problem.
 
@@ -622,6 +626,7 @@ class SlabProblem:
         o = self.opts
         its, t0, last = 0, time.perf_counter(), None
         outer = 0
+        solve_index, self._n_solves = self._n_solves, self._n_solves + 1
         self._sync_h()  # h may have been changed directly (continuation_h sets self.h.value)
         newton = self.mirror_newton() if mirror else self.newton
         for outer in range(1, o.al_max_outer + 1):
@@ -629,8 +634,8 @@ class SlabProblem:
                 last = newton.solve(label=f"{label} AL{outer}" if label else f"AL{outer}")
             its += last.iterations
             viol = self.constraint_violations()
-            self.history.append({"label": label, "outer": outer, "newton_its": last.iterations, **viol,
-                                 "energy": self.energy()})
+            self.history.append({"solve": solve_index, "label": label, "outer": outer,
+                                 "newton_its": last.iterations, **viol, "energy": self.energies()["total"]})
             if o.verbose:
                 print0(f"  [{label or 'AL'}] outer {outer}: Newton its {last.iterations}, "
                        + ", ".join(f"{CONSTRAINT_LABELS.get(k, k)} = {v:.3e}" for k, v in viol.items()), comm=self.comm)
@@ -643,19 +648,19 @@ class SlabProblem:
                               f"{o.al_max_outer} outer iterations (last {', '.join(f'{v:.3e}' for v in viol.values())}); "
                               "raise kappa")
         self.al_iterations += outer
-        return dataclasses.replace(last, iterations=its, energy=self.energy(),
+        return dataclasses.replace(last, iterations=its, energy=self.energies()["total"],
                                    wall_time=time.perf_counter() - t0)
 
     def solve_step(self, label: str = "") -> NewtonResult:
-        """solve_al, and if the result is not certified stable: perturb (seeded) and solve again (≤ 3×)."""
-        res = self.solve_al(label)
+        """:meth:`solve`, and if the result is not certified stable: perturb (seeded) and solve again (≤ 3×)."""
+        res = self.solve(label)
         tries = 0
         while res.stable is False and self.opts.perturbation > 0 and tries < 3:
             tries += 1
             print0(f"  [{label}] converged to an unstable state ({res.negative_eigenvalues} negative pivots): "
                    f"adding the seeded perturbation and re-solving", comm=self.comm)
             self.perturb()
-            r2 = self.solve_al(label + " re")
+            r2 = self.solve(label + " re")
             res = dataclasses.replace(r2, iterations=res.iterations + r2.iterations)
         return res
 
@@ -672,9 +677,9 @@ class SlabProblem:
 
         target = self.opts.s if target is None else target
         if mirror:
-            step_fn = lambda lab: self.solve_al(lab, mirror=True)  # noqa: E731
+            step_fn = lambda lab: self.solve(lab, mirror=True)  # noqa: E731
         else:
-            step_fn = self.solve_step if perturb_unstable else self.solve_al
+            step_fn = self.solve_step if perturb_unstable else self.solve
         return continuation(lambda: step_fn(f"{label}={float(self.s.value):.4g}"), self.s, target,
                             state=[self.u, self.lam], step=step, min_step=step / 64,
                             on_success=on_success, label=label, comm=self.comm)
@@ -726,7 +731,7 @@ class SlabProblem:
         (``negative_eigenvalues_mirror``: must be 0 — a symmetric instability would be another story).
         """
         self.set_h(h)
-        res = self.solve_al(label or f"flat h={h:.4g}", mirror=mirror)
+        res = self.solve(label or f"flat h={h:.4g}", mirror=mirror)
         out: dict = {}
         if mirror:
             full = self.newton.residual_norm()
@@ -809,7 +814,8 @@ class SlabProblem:
             vals.append(np.abs(b.array[idx]).max() if len(idx) else 0.0)
         return allmax(max(vals) if vals else 0.0, self.comm)
 
-    def dofs(self) -> dict:
+    def dofs(self) -> dict[str, int]:
+        """Global unknowns by field: the displacement ``u`` (scalar components) and the DG0 ``multiplier`` λ."""
         im = self.V.dofmap.index_map
         return {"u": int(im.size_global * self.V.dofmap.index_map_bs),
                 "multiplier": int(self.Q.dofmap.index_map.size_global)}
@@ -819,7 +825,8 @@ class SlabProblem:
         from nemablend.solver.diagnostics import end_gap, fit_sphere
 
         ref, deff = self.midsurface()
-        d = {"energy": {"total": self.energy(), "per_2h_area": self.energy() / self.vol},
+        E = self.energies()["total"]
+        d = {"energy": {"total": E, "per_2h_area": E / self.vol},
              "det_F": self.field_J_range(), "constraint_residual": self.constraint_residual(),
              "dofs": self.dofs()}
         try:

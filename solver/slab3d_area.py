@@ -199,7 +199,8 @@ class AreaSlabProblem(SlabProblem):
         d["mid_constraint"] = self.mid_residual()
         return d, ref, deff
 
-    def dofs(self) -> dict:
+    def dofs(self) -> dict[str, int]:
+        """The slab's counts and ``mid_multiplier``: the mid-plane facets (one μ each, carried by both cells)."""
         d = super().dofs()
         d["mid_multiplier"] = int(self.comm.allreduce(int(self._on_mid.sum())) // 2)
         return d

@@ -342,7 +342,7 @@ def solve_2d_point(folder: Path, model: str, h: float, nx: int, ny: int, cfg: St
                           al_tol=1e-9 if MODELS[name][2] else 1e-4)
     msh = ribbon_mesh(comm, L, nx, ny)
     P = Sheet2D(msh, opts, support=ribbon_support(L))
-    print0(f"[thickness] {model} h = {h:g}: {nx}x{ny} cells, {P.num_dofs()} dofs", comm=comm)
+    print0(f"[thickness] {model} h = {h:g}: {nx}x{ny} cells, {P.dofs()['y']} dofs", comm=comm)
     P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
     converged, err, res, damped = True, None, None, False
     try:
@@ -368,7 +368,7 @@ def solve_2d_point(folder: Path, model: str, h: float, nx: int, ny: int, cfg: St
     summary = {
         "scene": {"name": "sphere_ribbon_segment", "length": L, "width": 1.0, "nx": nx, "ny": ny, "degree": 2,
                   "start": "sphere", "perturbation": {"amplitude": 1e-3, "seed": 2026}},
-        "model": model, "h": h, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.num_dofs()},
+        "model": model, "h": h, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.dofs()["y"]},
         "wall_time_s": {"total": time.perf_counter() - t0, **{k: v for k, v in P.timings.items()}},
         "continuation_steps": 1, "newton_iterations": res.iterations if res else None,
         "converged": converged, "stable": res.stable if res else None,
@@ -541,7 +541,7 @@ def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, co
 
     out = _bisect(evaluate, lo, hi, cfg.crit_rtol, lambda s: print0(s, comm=comm))
     summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "nx": nx, "ny": ny, "degree": 2},
-               "model": model, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.num_dofs()},
+               "model": model, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.dofs()["y"]},
                "converged": True, "bracket_found": out["bracket"] is not None, "critical": out, "states": rec,
                "wall_time_s": {"total": time.perf_counter() - t0}}
     write_summary(folder, summary, comm=comm)

@@ -228,6 +228,8 @@ def test_lifted_hessian_chain_rule_against_finite_differences():
     opts = Sheet2DOptions(model="blended-free", h=0.05, curvature="lifted", prefix="lift_fd_",
                           newton=NewtonOptions(verbose=False))
     P = Sheet2D(msh, opts, support=ribbon_support(ref.ell))
+    # P2 on 8 x 2 rectangles cut in two: (2·8 + 1)(2·2 + 1) nodes, 3 components; no multiplier (free thickness)
+    assert P.dofs() == {"y": 3 * 17 * 5}
     P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=2e-2, seed=3)
     d = P.newton._seed_vector()
     fd_Kd, Kd = check_newton_derivatives(P.newton, d)
@@ -284,6 +286,8 @@ def test_flat_branch_on_the_flat_subspace_matches_the_full_space_path(model):
     opts = Sheet2DOptions(model=model, h=0.0175, s0=0.5, s=1.0, degree=2, prefix=f"fb2d{model[-4:]}",
                           newton=NewtonOptions(verbose=False, max_it=400))
     fb = FlatBranch2D(msh, opts, ribbon_support(1.0))
+    # P2 nodes of 16 x 15 rectangles cut in two, 3 components; the paper's model: one DG0 multiplier per triangle
+    assert fb.dofs() == {"y": 3 * 33 * 31, **({"lambda": 2 * 16 * 15} if model == "blended" else {})}
     fb.continuation_s(1.0, step=0.5)
     ref = Sheet2D(msh, dataclasses.replace(opts, prefix=f"fb2dref{model[-4:]}",
                                            newton=NewtonOptions(verbose=False, max_it=400, escape_saddles=False)),

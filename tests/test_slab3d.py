@@ -54,7 +54,7 @@ def test_patch_uniform_director_free_slab(degree, layers, q):
     assert abs(a ** 2 - rho ** (2 / 3)) < 1e-6 and abs(b ** 2 - rho ** (-1 / 3)) < 1e-6  # the theory's stretches
     assert abs(c - b) < 1e-6  # transversely isotropic: thickness stretch = in-plane cross stretch
     # energy: density f_min uniformly over the slab (volume 2h·1)
-    E = prob.energy()
+    E = prob.energies()["total"]
     assert abs(E - f_min * 2 * h) < 1e-9 * E, (E, f_min * 2 * h)
     # the solution is affine: fit u = A X + b at interior points, check C = FᵀF = U² and det F = 1
     rng = np.random.default_rng(3)
@@ -89,7 +89,7 @@ def test_exact_constraint_is_kappa_independent_and_penalty_converges_like_one_ov
                                                      verbose=False, perturbation=0.0, prefix=f"alpen_{inc}{int(kappa)}_"))
         prob.start_flat()
         prob.continuation_s(1.0, step=0.5, perturb_unstable=False)
-        out[(inc, kappa)] = (prob.energy(), prob.constraint_residual()["centroid_max"])
+        out[(inc, kappa)] = (prob.energies()["total"], prob.constraint_residual()["centroid_max"])
         prob.destroy()
     E_al = out[("al", 100.0)][0]
     assert abs(out[("al", 1000.0)][0] - E_al) < 1e-10 * E_al  # κ only changes the path, not the answer
@@ -139,7 +139,10 @@ def test_volume_energy_scale_and_newton_tolerance_follow_the_current_h():
     assert abs(prob.newton.opts.atol - fresh.newton.opts.atol) < 1e-12 * fresh.newton.opts.atol
     # h set directly (as solver.continuation does with the Constant): the next solve re-syncs
     prob.h.value = h0
-    prob.solve_al("h sync")  # u = 0 at s = s0 is the exact equilibrium: 0 Newton iterations
+    res = prob.solve("h sync")  # u = 0 at s = s0 is the exact equilibrium: 0 Newton iterations
+    assert res.iterations == 0
+    # the one AL loop, recorded once, after the earlier solves of this problem (none)
+    assert [(r["solve"], r["label"], r["outer"]) for r in prob.history] == [(0, "h sync", 1)]
     assert abs(prob.newton.opts.atol - 1e-10 * h0 * 1.0) < 1e-22
     assert abs(prob.diagnostics()[0]["energy"]["per_2h_area"] - 3.0) < 1e-12
     prob.destroy()

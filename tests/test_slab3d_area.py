@@ -88,7 +88,7 @@ def test_patch_uniform_director_constrained_free_body():
     assert abs(r["area_ratio"] - 1.0) < 1e-8
     # energy strictly between the free body and the homogeneous constrained state (|S| = 1); the
     # measured gaps are 7.7e-4 and 5.0e-4, so these are not round-off statements
-    E = prob.energy()
+    E = prob.energies()["total"]
     assert h * f1f + 3e-4 < E < h * f1p - 2e-4, (h * f1f, E, h * f1p)
     # the edge layer is O(h^2) per edge length: (E - h f1p)/h^2 = -0.0500 here (P2, size 0.25, h = 0.1); -0.0530
     # (P2, 0.125), -0.0468 (P3, 0.25) and -0.0505 (P3, 0.125, h = 0.05): other meshes and h, the same coefficient
@@ -113,10 +113,38 @@ def test_patch_uniform_director_constrained_free_body():
     assert prob.reactions() < prob.newton.opts.atol  # the 3-2-1 support carries no load
     if prob.comm.size > 1:  # the same problem on one rank (COMM_SELF on every rank): same energy
         ref, _ = _patch(MPI.COMM_SELF, f"apatch_self{prob.comm.rank}_")
-        assert abs(ref.energy() - E) < 1e-8 * E
+        assert abs(ref.energies()["total"] - E) < 1e-8 * E
         ref.destroy()
     prob.destroy()
 
+
+
+def test_mirror_flat_state_of_the_area_slab_is_the_constrained_patch():
+    """:meth:`SlabProblem.flat_state` (inherited) with ``mirror=True`` calls the subclass's ``solve`` with the
+    base class's keywords: on the uniform-director patch (flat at every s) the mirror-subspace solve from the
+    reference, jumped to s directly, must be the constrained free body of the patch test, within the same
+    closed-form bounds, and certified on the full space (the full residual is checked inside flat_state)."""
+    from nemablend.solver.problem import Problem, last_solve
+
+    h = 0.1
+    prob = AreaSlabProblem(_slab(), THETA, AreaSlabOptions(s0=S0, s=S, h=h, degree=2, quadrature=2, verbose=False,
+                                                             perturbation=0.0, prefix="amirror_"))
+    assert isinstance(prob, Problem)
+    prob.start_flat()
+    prob.s.value = S
+    st = prob.flat_state(h, label="mirror", mirror=True)
+    assert st["mirror_subspace"] and st["negative_eigenvalues_mirror"] == 0
+    assert st["stable"] and st["negative_eigenvalues"] == 0
+    E = prob.energies()["total"]
+    assert E == st["energy"]
+    f1p = float(min_stretching_density(S0, S, AREA_PRESERVING))
+    f1f = float(min_stretching_density(S0, S, FREE_THICKNESS))
+    assert h * f1f + 3e-4 < E < h * f1p - 2e-4, (h * f1f, E, h * f1p)
+    assert -0.06 < (E - h * f1p) / h ** 2 < -0.04
+    loops = last_solve(prob.history)
+    assert loops and all(r["label"] == "mirror" for r in loops) and loops[-1]["energy"] == E
+    assert loops[-1]["mid_constraint"] <= prob.opts.al_tol and loops[-1]["constraint"] <= prob.opts.al_tol
+    prob.destroy()
 
 def test_scene_model_3d_area_is_the_constrained_patch(tmp_path):
     """``model = "3d-area"`` through the one solve path: the same patch (rectangle 1 × 1, uniform
