@@ -119,6 +119,7 @@ def test_patch_uniform_director_constrained_free_body():
 
 
 
+@pytest.mark.mpi
 def test_mirror_flat_state_of_the_area_slab_is_the_constrained_patch():
     """:meth:`SlabProblem.flat_state` (inherited) with ``mirror=True`` calls the subclass's ``solve`` with the
     base class's keywords: on the uniform-director patch (flat at every s) the mirror-subspace solve from the
