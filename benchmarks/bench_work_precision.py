@@ -78,23 +78,10 @@ FIXED_POINTS = [(0.5 * i, 0.5 * j) for i in range(7) for j in range(3)]
 
 
 def fixed_radius(ref_xy, def_xyz, points=FIXED_POINTS) -> float:
-    """Radius of the least-squares sphere through the deformed positions of fixed material points.
+    """The sphere radius through the fixed material points (``diagnostics.sampled_sphere_radius``)."""
+    from nemablend.solver.diagnostics import sampled_sphere_radius
 
-    The summary's radius is fitted through the mesh vertices, a sample that changes with the mesh
-    (its boundary rows weigh as much as interior ones: an O(size) bias of the diagnostic at any
-    element degree). Here the sample is the same material points for every mesh: the mid-surface
-    map, piecewise linear between the vertices, is evaluated there (exact nodal values when the
-    points are vertices, else an O(size²) interpolation error).
-    """
-    import numpy as np
-    from scipy.interpolate import LinearNDInterpolator
-
-    from nemablend.solver.diagnostics import fit_sphere
-
-    xyz = LinearNDInterpolator(np.asarray(ref_xy)[:, :2], np.asarray(def_xyz))(np.asarray(points, dtype=float))
-    if not np.all(np.isfinite(xyz)):
-        raise ValueError("a fixed point lies outside the mid-surface triangulation")
-    return float(fit_sphere(xyz)["radius"])
+    return sampled_sphere_radius(ref_xy, def_xyz, points)
 
 
 def run_point(suite: str, label: str, mesh: float, warmup: bool) -> dict:

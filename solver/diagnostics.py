@@ -4,7 +4,9 @@
   distances), with RMS and max deviation;
 - :func:`rigid_align`: the rotation + translation that best maps one point set onto another
   (Kabsch), for shape errors "after rigid alignment";
-- :func:`end_gap`: distance between the deformed images of the two ends of a ribbon.
+- :func:`end_gap`: distance between the deformed images of the two ends of a ribbon;
+- :func:`sampled_sphere_radius`: the sphere through the images of fixed material points
+  (:func:`ribbon_sample_points`), a radius whose sample does not change with the mesh.
 """
 from __future__ import annotations
 
@@ -99,3 +101,33 @@ def end_gap(ref_xy: np.ndarray, def_xyz: np.ndarray, x_left: float, x_right: flo
         return np.stack([np.interp(ys, yy, pts[:, k]) for k in range(3)], axis=1)
 
     return float(np.max(np.linalg.norm(edge(left) - edge(right), axis=1)))
+
+
+def ribbon_sample_points(x0: float, x1: float, width: float = 1.0, spacing: float = 0.5) -> np.ndarray:
+    """Fixed material points of a ribbon [x0, x1] × [0, width]: a grid of about ``spacing`` (the ends
+    and the edges included; on the 3 × 1 segment {0, 0.5, …, 3} × {0, 0.5, 1}, 21 points)."""
+    nx = max(2, int(round((x1 - x0) / spacing)))
+    ny = max(2, int(round(width / spacing)))
+    X, Y = np.meshgrid(np.linspace(x0, x1, nx + 1), np.linspace(0.0, width, ny + 1))
+    return np.c_[X.ravel(), Y.ravel()]
+
+
+def sampled_sphere_radius(ref_xy: np.ndarray, def_xyz: np.ndarray, points: np.ndarray) -> float:
+    """Radius of the least-squares sphere through the deformed positions of fixed material points.
+
+    The sphere fitted through all mesh vertices (:func:`fit_sphere` of the mid-surface) has a sample
+    that changes with the mesh: its edge rows weigh as much as the interior, an O(size) bias of the
+    diagnostic whatever the element degree (2D P3 on the segment: 2.246 → 2.219 over 4 … 16 cells
+    across, while this radius settles to 5e-5). Here the sample is the same material points on every
+    mesh: the mid-surface map, piecewise linear between the vertices, is evaluated there (exact nodal
+    values where the points are vertices, else an O(size²) interpolation error).
+
+    Raises:
+        ValueError: a point outside the triangulation of ``ref_xy``, or a flat image.
+    """
+    from scipy.interpolate import LinearNDInterpolator
+
+    xyz = LinearNDInterpolator(np.asarray(ref_xy)[:, :2], np.asarray(def_xyz))(np.asarray(points, dtype=float))
+    if not np.all(np.isfinite(xyz)):
+        raise ValueError("a sample point lies outside the mid-surface triangulation")
+    return float(fit_sphere(xyz)["radius"])

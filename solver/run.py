@@ -516,8 +516,14 @@ def _shape_rank0(sc: Scene, ref_xy: np.ndarray, def_xyz: np.ndarray, ribbon) -> 
         except ValueError as err:  # nearly planar but above FLAT_TOL
             mid["sphere_fit_error"] = str(err)
         if sc.domain.kind == "ribbon":
-            mid["end_gap"] = diagnostics.end_gap(ref_xy, def_xyz, float(ref_xy[:, 0].min()),
-                                                 float(ref_xy[:, 0].max()))
+            x0, x1 = float(ref_xy[:, 0].min()), float(ref_xy[:, 0].max())
+            mid["end_gap"] = diagnostics.end_gap(ref_xy, def_xyz, x0, x1)
+            pts = diagnostics.ribbon_sample_points(x0, x1)
+            try:  # the mesh-independent radius: the same material points on every mesh
+                mid["sphere_radius_sampled"] = diagnostics.sampled_sphere_radius(ref_xy, def_xyz, pts)
+                mid["sphere_samples"] = len(pts)
+            except ValueError as err:
+                mid["sphere_radius_sampled_error"] = str(err)
     out["midsurface"] = mid
     cone = _defect_reference(sc)
     if cone is not None:

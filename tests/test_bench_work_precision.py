@@ -42,29 +42,16 @@ def test_errors_are_relative_to_the_one_reference_and_failed_points_have_none(tm
     assert [r["energy"] for r in wp.load(p)] == [2.0]
 
 
-def test_fixed_radius_uses_the_same_material_points_on_every_mesh():
-    """A 3 × 1 sheet mapped onto a sphere of radius 2 (x, y → longitude, latitude angles / 2): the
-    fit through the fixed points is 2 on meshes of any density, since those points are vertices
-    (nodal values, no interpolation error), and it stays 2 when the vertices between them move off
-    the sphere; a point outside the triangulation is an error, not a silent NaN."""
+def test_fixed_points_are_the_summary_sample_of_the_segment():
+    """The benchmark's 21 fixed points are the summary's sample of the 3 × 1 segment (one sample, one
+    radius function: ``diagnostics.sampled_sphere_radius``, tested in test_diagnostics.py)."""
     import numpy as np
 
     import bench_work_precision as wp
+    from nemablend.solver.diagnostics import ribbon_sample_points
 
-    def sphere(xy, R=2.0):
-        lon, lat = xy[:, 0] / R, (xy[:, 1] - 0.5) / R
-        return np.c_[R * np.cos(lat) * np.sin(lon), R * np.sin(lat), R * np.cos(lat) * np.cos(lon)]
-
-    for n in (2, 4, 8):
-        X, Y = np.meshgrid(np.linspace(0, 3, 3 * n + 1), np.linspace(0, 1, n + 1))
-        xy = np.c_[X.ravel(), Y.ravel()]
-        assert wp.fixed_radius(xy, sphere(xy)) == pytest.approx(2.0, rel=1e-12)
-        # the same map, perturbed off the sphere away from the fixed points only: R_fixed does not move
-        bump = np.sin(2 * np.pi * xy[:, 0]) ** 2 * np.sin(2 * np.pi * xy[:, 1]) ** 2  # 0 on x, y ∈ ½ℤ
-        moved = sphere(xy) * (1 + 0.05 * bump)[:, None]
-        assert wp.fixed_radius(xy, moved) == pytest.approx(2.0, rel=1e-12)
-    with pytest.raises(ValueError):
-        wp.fixed_radius(xy[xy[:, 0] < 2.9], sphere(xy[xy[:, 0] < 2.9]))
+    a = sorted(map(tuple, np.round(ribbon_sample_points(0.0, 3.0), 12)))
+    assert a == sorted(wp.FIXED_POINTS)
 
 
 def test_richardson_recovers_rate_and_error_of_a_power_law_on_unequal_ratios():
