@@ -429,29 +429,49 @@ class InertiaNewton:
         return d
 
     def _escape(self, E: float, label: str) -> tuple[bool, float]:
-        """Move off a converged saddle along ±d, the step found by growing trial sizes; (moved?, new E)."""
+        """Move off a converged saddle along ±d (d: the lowest mode, ‖d‖∞ = 1); (moved?, new E).
+
+        Trial sizes grow from ``escape_size`` (a strong instability: the first size that lowers E by
+        1e-10·max(|E|, 1)), then, if none did, shrink below it: along a weak instability E falls only
+        within a small amplitude ~ √(|curvature|/quartic stiffness), below the first trial size, and
+        by little, so there a decrease need only exceed the assembly's round-off, 1e-12·max(|E|, 1)
+        (the paper's model on the heated ribbon at h = 0.04: curvature −2.6e-5, a step of 0.005
+        lowers E by 1e-11). A failure says why (``verbose``).
+        """
         d, rq = self.negative_curvature_direction()
         if rq >= 0:
             d.destroy()
+            if self.opts.verbose:
+                print0(f"  [{label or 'newton'}] saddle escape: the inverse iteration found no negative "
+                       f"curvature (Rayleigh quotient {rq:.3e})", comm=self.comm)
             return False, E
         d.scale(1.0 / max(d.norm(PETSc.NormType.NORM_INFINITY), 1e-300))
         self.x.copy(self.x_old)
-        size, best = self.opts.escape_size, None
-        for _ in range(30):
+        # growing sizes need a decrease of 1e-10·max(|E|, 1), shrinking ones only the round-off's 1e-12
+        tol = 1e-12 * max(abs(E), 1.0)
+        sizes = [(self.opts.escape_size * 2.0 ** k, 100 * tol) for k in range(30)]
+        sizes += [(self.opts.escape_size * 2.0 ** -k, tol) for k in range(1, 21)]
+        best, lowest = None, np.inf
+        for size, need in sizes:
             for sign in (1.0, -1.0):
                 self.x.waxpy(sign * size, d, self.x_old)
                 self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
                 E_try = self.energy()
-                if np.isfinite(E_try) and E_try < E - 1e-10 * max(abs(E), 1.0):
+                if np.isfinite(E_try):
+                    lowest = min(lowest, E_try - E)
+                if np.isfinite(E_try) and E_try < E - need:
                     best = (sign * size, E_try)
                     break
             if best is not None:
                 break
-            size *= 2.0
         d.destroy()
         if best is None:
             self.x_old.copy(self.x)
             self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            if self.opts.verbose:
+                print0(f"  [{label or 'newton'}] saddle escape failed: along the lowest mode (curvature "
+                       f"{rq:.3e}) no step of size {sizes[-1][0]:.1e} … {sizes[29][0]:.1e} lowers E by more "
+                       f"than {tol:.1e} (best change {lowest:+.3e})", comm=self.comm)
             return False, E
         if self.opts.verbose:
             print0(f"  [{label or 'newton'}] unstable state (curvature {rq:.3e}): escaping along the "

@@ -46,7 +46,7 @@ def spectral_minimum(nmodes: int = 6, nq: int = 48, coefficients: bool = False):
     return (float(res.fun), res.x.reshape(len(k), len(k))) if coefficients else float(res.fun)
 
 
-def make_problem(n: int, perturb: float):
+def make_problem(n: int, perturb: float, quartic: float = 1.0):
     import dolfinx.fem
     import dolfinx.mesh
 
@@ -60,7 +60,7 @@ def make_problem(n: int, perturb: float):
     bc = dolfinx.fem.dirichletbc(np.float64(0.0), dofs, V)
     lam = dolfinx.fem.Constant(msh, np.float64(LAM))
     dx = ufl.dx(metadata={"quadrature_degree": 8})
-    E = (0.5 * ufl.inner(ufl.grad(u), ufl.grad(u)) - 0.5 * lam * u ** 2 + 0.25 * u ** 4) * dx
+    E = (0.5 * ufl.inner(ufl.grad(u), ufl.grad(u)) - 0.5 * lam * u ** 2 + 0.25 * quartic * u ** 4) * dx
     return u, E, [bc]
 
 
@@ -99,6 +99,23 @@ def test_escape_from_exact_saddle():
     res = newton.solve("escape")
     assert res.converged and res.stable and res.negative_eigenvalues == 0
     assert abs(res.energy - spectral_minimum()) < 3e-5 * 12.35  # the buckled minimum, as above
+    newton.destroy()
+
+
+@pytest.mark.mpi
+def test_escape_from_a_saddle_whose_descent_is_below_the_first_trial_size():
+    """With the quartic term 10⁶ times stiffer, E falls along the unstable mode φ (‖φ‖∞ = 1) only for
+    amplitudes below ≈ 6e-3: at the first trial size 0.01, −½(λ − λ₁)·0.01²∫φ² + ¼·10⁶·0.01⁴∫φ⁴ > 0, and
+    more so at larger sizes. The escape must then try smaller steps (it did not: the state stayed a
+    certified saddle). Reference: u ↦ u/√β maps the β = 1 problem onto this one exactly, so the
+    minimum is the spectral minimum / 10⁶ (P2 error as in the test above)."""
+    beta = 1e6
+    u, E, bcs = make_problem(24, perturb=0.0, quartic=beta)
+    newton = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix="test_escape_weak_", verbose=False))
+    res = newton.solve("escape")
+    assert res.converged and res.stable and res.negative_eigenvalues == 0
+    ref = spectral_minimum() / beta
+    assert abs(res.energy - ref) < 3e-5 * abs(ref), (res.energy, ref)
     newton.destroy()
 
 
