@@ -167,8 +167,17 @@ class Scene:
         for k, default in (("al_kappa_max", None), ("al_intra_kappa", None), ("al_penalty", None)):
             if self.model != "2d-blended" or d["solver"].get(k) == default:
                 d["solver"].pop(k)
+        # keys added later whose default is the earlier behaviour: absent from the hash at that default,
+        # so the points of earlier studies keep their keys (and stay reusable)
+        for section, k, default in LATER_KEYS:
+            if d[section].get(k) == default:
+                d[section].pop(k)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
+
+#: (section, key, default) of the keys added after the first studies were computed: the default is
+#: what every solve did before the key existed
+LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None))
 
 _SECTIONS = {"domain": Domain, "director": Director, "discretisation": Discretisation, "solver": Solver,
              "start": Start, "continuation": Continuation, "output": Output}

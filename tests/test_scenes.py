@@ -244,3 +244,19 @@ def test_scene_key_separates_the_penalties_of_the_paper_model_only():
     assert scn.load("ribbon-segment", ["solver.al_intra_kappa=5"]).key() != a.key()
     free = scn.load("ribbon-segment", ["model=2d-blended-free"])
     assert scn.load("ribbon-segment", ["model=2d-blended-free", "solver.al_penalty=pointwise"]).key() == free.key()
+
+
+def test_committed_study_points_keep_their_scene_keys():
+    """Every scene study point committed under benchmarks/results (graded strips, heated ribbon) reproduces
+    its stored scene key from its resolved scene: keys added since (`LATER_KEYS`, the AL penalty's) do
+    not enter the hash at the defaults that reproduce the earlier behaviour, so those points stay
+    reusable and a study run on them recomputes nothing (a regression lock on the hash itself)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+    # the scene-path studies' points (the ribbon study's own point solvers record no resolved scene)
+    points = [(f, s) for f in sorted(root.glob("*/**/points/*/summary.json"))
+              if "resolved" in (s := json.loads(f.read_text()))["scene"]]
+    assert len(points) >= 70
+    for f, s in points:
+        assert scn.from_dict(s["scene"]["resolved"]).key() == s["scene"]["key"], f
