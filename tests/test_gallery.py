@@ -168,3 +168,33 @@ def test_heated_ribbon_demo_curves_towards_its_negative_K_metric(tmp_path):
         assert p["c3"] < res["predictions"]["2d-blended-free"]
         E[nprocs] = p["E"]
     assert E[2] == pytest.approx(E[1], rel=1e-8)
+
+
+def test_anticone_demo_folds_into_a_two_fold_econe(tmp_path):
+    """``demos/anticone.py --quick`` (``anticone``: radial +1 defect, s₀ = ½ → s = 0, excess angle
+    ε = 2π(λ₁⁻² − 1) = 1.4121; free-thickness model, h = 0.04, size 0.2), serially and on 2 ranks.
+    Independent references: the excess angle from λ₁ = ρ^(1/4); the sheet's energy between the two
+    bounds of docs/theory.md — above the stretching minimum h f₁min|S| and below it plus the bending
+    of the isometric 2-fold e-cone (an admissible state; ∫κ_g² = 5.460 from econe_elastica); two folds
+    (the e-cone ground state); the generators' largest latitude below the thin limit's 32.98°, and
+    above 20°: the sweep measured 25.6° at h = 0.04 (size 0.1) and 30.4° at h = 0.01
+    (docs/gallery.md), so a flat or barely folded sheet fails. The same energy on 1 and 2 ranks (1e-8 relative, the Newton tolerance)."""
+    from helpers import run_script
+
+    lam1 = (1.0 / 1.5) ** 0.25
+    E = {}
+    for nprocs in (1, 2):
+        out = tmp_path / f"np{nprocs}"
+        run_script("demos/anticone.py", ["--quick", "--out", str(out)], nprocs=nprocs, timeout=900)
+        table = json.loads((out / "anticone.json").read_text())
+        assert (out / "anticone.png").stat().st_size > 0
+        (r,) = table["runs"]
+        assert r["converged"] and r["stable"] is True and r["flat"] is False, r["failure"]
+        assert r["excess"] == pytest.approx(2 * math.pi * (lam1 ** -2 - 1), rel=1e-12)
+        assert table["predicted"]["s=0"]["n=2"]["kappa_g2"] == pytest.approx(5.460, abs=1e-3)
+        assert r["n_folds"] == 2
+        assert 20.0 < r["latitude_max_deg"] < r["latitude_max_predicted_deg"] == pytest.approx(32.977, abs=1e-3)
+        assert 0 < r["excess_energy"] < r["bending_ideal_2fold"], (r["excess_energy"], r["bending_ideal_2fold"])
+        assert r["stretching_excess"] > 0
+        E[nprocs] = r["energy"]["total"]
+    assert E[2] == pytest.approx(E[1], rel=1e-8)
