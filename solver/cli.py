@@ -135,6 +135,21 @@ def solve_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _shape_line(s: dict) -> str:
+    """The final state's shape in a few words: flat, the defect's cone or e-cone against its prediction,
+    else the fitted sphere (the ribbon's measure)."""
+    mid, ref = s.get("midsurface") or {}, s.get("reference") or {}
+    if mid.get("flat"):
+        return "flat"
+    if "half_angle_deg" in ref:
+        return f"cone half-angle {ref['half_angle_deg']:.4g}° (predicted {ref['prediction']['half_angle_deg']:.4g}°)"
+    ec = ref.get("econe") or {}
+    if "n_folds" in ec:
+        return (f"{ec['n_folds']}-fold e-cone, largest latitude {ec['latitude_max_deg']:.4g}° "
+                f"(thin limit {ec['latitude_max_predicted_deg']:.4g}°)")
+    return f"sphere fit R = {mid['sphere_radius']:.5g}" if "sphere_radius" in mid else ""
+
+
 def solve(argv: list[str]) -> int:
     """``nemablend solve``: load and validate the scene (before any mesh or form), solve, write."""
     import json
@@ -165,8 +180,7 @@ def solve(argv: list[str]) -> int:
             from nemablend.solver.output import _jsonable
 
             print(json.dumps(_jsonable(s), indent=2))
-    mid = s.get("midsurface") or {}
-    shape = "flat" if mid.get("flat") else (f"sphere fit R = {mid['sphere_radius']:.5g}" if "sphere_radius" in mid else "")
+    shape = _shape_line(s)
     print0(f"{sc.name}: converged = {s['converged']}, stable = {s['stable']}, "
            f"E = {s['energy']['total']:.10e}, {shape}; {s['newton_iterations']['total']} Newton its; results in {out}/")
     if not s["converged"]:
