@@ -327,8 +327,8 @@ def validate(sc: Scene) -> Scene:
     d.symmetry = _integer("domain.symmetry", d.symmetry, minimum=2, optional=True)
     if d.symmetry is not None and (d.symmetry > 12 or d.kind not in ("disk", "annulus")):
         _fail("domain.symmetry", d.symmetry, "a D_n-invariant mesh is made for disk and annulus domains, 2 <= n <= 12")
+    _string("domain.path", d.path)  # typed for every kind: an unused value is still echoed and hashed
     if d.kind == "file":
-        _string("domain.path", d.path)
         if not d.path:
             _fail("domain.path", d.path, "a file domain needs the path of a 2D triangle mesh")
     if d.kind == "ribbon" and abs(d.width - 1.0) > 1e-14:
@@ -345,6 +345,8 @@ def validate(sc: Scene) -> Scene:
     m.core_radius = _number("director.core_radius", m.core_radius, positive=True)
     if m.kind == "ribbon" and d.kind != "ribbon":
         _fail("director.kind", m.kind, f"the ribbon director lives on the ribbon domain (this is '{d.kind}')")
+    _string("director.expression", m.expression)
+    _string("director.data", m.data)
     if m.kind == "angle":
         _check_expression("director.expression", m.expression)
     if m.kind == "data":

@@ -47,6 +47,8 @@ NEMABLEND = [sys.executable, "-m", "nemablend.solver.cli"]
     (["s=__import__('os')"], "scene key 's' = \"__import__('os')\""),
     (["output.fields=1"], "scene key 'output.fields' = 1: must be true or false"),
     (["director.kind=defect"], "a hole core needs a disk or annulus domain"),
+    (["domain.path=nan"], "scene key 'domain.path' = nan: must be a string"),  # the fuzz found it: a NaN
+    (["director.expression=1"], "scene key 'director.expression' = 1: must be a string"),  # broke the echo
 ])
 def test_bad_keys_are_refused_with_one_line_naming_key_and_value(sets, fragment):
     with pytest.raises(scn.SceneError) as info:
