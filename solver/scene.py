@@ -432,13 +432,12 @@ def _check_econe(sc: Scene) -> None:
     if not (d.kind in ("disk", "annulus") and m.kind == "defect" and m.charge == 1
             and abs(m.center[0]) + abs(m.center[1]) == 0 and sc.uniform_activation):
         _fail("start.kind", "econe", "needs a disk or annulus with a +1 defect director at the origin and uniform s")
-    from nemablend.forms.energies import lambda1
+    from nemablend.forms.defects import DefectCone
 
-    l2, a = float(lambda1(sc.s0, float(sc.s))) ** 2, math.radians(m.alpha_deg)
-    c_tt = l2 * math.cos(a) ** 2 + math.sin(a) ** 2 / l2
-    if c_tt <= 1 + 1e-9:
-        _fail("start.kind", "econe", f"needs an excess angle (the circles' length ratio c_tt = {c_tt:.6g} must exceed 1: "
-              "a radial director with s < s0, or a spiral past its flat angle)")
+    cone = DefectCone(sc.s0, float(sc.s), m.alpha_deg)  # c_tt does not depend on the model (a dilation)
+    if cone.c_tt <= 1 + 1e-9:
+        _fail("start.kind", "econe", f"needs an excess angle (the circles' length ratio c_tt = {cone.c_tt:.6g} must exceed "
+              "1: a radial director with s < s0, or a spiral past its flat angle)")
 
 
 def _check_expression(key: str, text: Any) -> None:
