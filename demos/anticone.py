@@ -155,9 +155,11 @@ def main(argv=None) -> int:
                f"(thin limit {row['latitude_max_predicted_deg'] or float('nan'):.2f}°)  (E - h f1min|S|)/h^3 = "
                f"{row.get('excess_energy', float('nan')) / h ** 3:.4f}  {row['newton_iterations']} its "
                f"({row['wall_time_s']:.0f} s)")
-    predicted = {f"s={s:g}": {"excess": -DefectCone(S0, s, 90.0).deficit,
-                              **{f"n={n}": {k: DefectCone(S0, s, 90.0).econe(n)[k] for k in ("kappa_g2", "amplitude")}
-                                 for n in (2, 3, 4)}} for s in ss}
+    predicted = {}
+    for s in ss:  # one cone per s: its e-cones are computed once (DefectCone.econe caches them)
+        cone = DefectCone(S0, s, 90.0)
+        predicted[f"s={s:g}"] = {"excess": -cone.deficit,
+                                 **{f"n={n}": {k: cone.econe(n)[k] for k in ("kappa_g2", "amplitude")} for n in (2, 3, 4)}}
     table = {"s0": S0, "size": a.size, "predicted": predicted, "runs": rows}
     from mpi4py import MPI
 
