@@ -16,6 +16,7 @@ Everything here is collective: call it on every rank with the same scene.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from pathlib import Path
@@ -238,12 +239,13 @@ def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=
                           curvature=q.curvature, quadrature_degree=q.quadrature, al_kappa=v.al_kappa, prefix=prefix,
                           inexact_rtol=v.inexact_rtol, al_penalty=v.al_penalty, al_intra_kappa=v.al_intra_kappa,
                           newton=NewtonOptions(max_it=v.max_it, verbose=v.verbose), **kw)
-    if sc.domain.kind == "ribbon" and sc.domain.mesh == "structured":
+    if sc.domain.kind == "ribbon" and sc.domain.mesh == "structured" and sc.support.kind == "free":
         support = ribbon_support(domain_length(sc))
     else:
         support = support_points_2d(msh)
     director = None if sc.director.kind == "ribbon" else director_factory(sc, comm, vertex_source)
-    return Sheet2D(msh, opts, support=support, director=director, activation=activation_factory(sc))
+    return Sheet2D(msh, opts, support=support, director=director, activation=activation_factory(sc),
+                   held_ends=sc.support.kind == "ends")
 
 
 def support_points_2d(msh) -> list[tuple[float, float]]:
@@ -284,7 +286,8 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
     area = sc.model == "3d-area"  # the paper's hypothesis det C_mid = 1 on the mid-surface as well
     opts = (AreaSlabOptions if area else SlabOptions)(s0=sc.s0, s=sc.s if sc.uniform_activation else sc.s0, h=sc.h, degree=q.degree or 3,
                        kappa=q.kappa, quadrature=q.quadrature, verbose=sc.solver.verbose,
-                       newton_max_it=min(sc.solver.max_it, 300) if sc.solver.max_it else 300, prefix=prefix, **kw)
+                       newton_max_it=min(sc.solver.max_it, 300) if sc.solver.max_it else 300, prefix=prefix,
+                       held_ends=sc.support.kind == "ends", **kw)
     t0 = time.perf_counter()
     size = sc.domain.size or default_size(sc)
     md = meshes.slab_3d(triangulation(sc, comm, size), layers=q.layers, h=1.0, comm=comm)
@@ -300,6 +303,8 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
 def _start_kind(sc: Scene) -> str:
     if sc.start.kind != "auto":
         return sc.start.kind
+    if sc.support.kind == "ends":  # a held sheet has no closed-form start
+        return "flat"
     if sc.model == "3d":
         return "lift2d" if sc.domain.kind == "ribbon" and sc.uniform_activation and sc.s > sc.s0 else "flat"
     if sc.model == "3d-area":

@@ -33,6 +33,7 @@ DOMAINS = ("ribbon", "rectangle", "disk", "annulus", "file")
 DIRECTORS = ("ribbon", "uniform", "defect", "angle", "data")
 CORES = ("hole", "regularised")
 STARTS = ("auto", "flat", "sphere", "lift2d", "econe")
+SUPPORTS = ("free", "ends")
 SCENE_DIR = Path(__file__).resolve().parent / "scenes"
 
 
@@ -107,6 +108,13 @@ class Start:
 
 
 @dataclasses.dataclass
+class Support:
+    """How the sheet is held (docs/scenes.md)."""
+
+    kind: str = "free"  #: free (a free body: three points remove the rigid motions, no force) | ends (rectangle/ribbon: the end edges x = min and x = max stay in their planes, so the length is held; the rest is free)
+
+
+@dataclasses.dataclass
 class Continuation:
     step: float = 0.125  #: first step of the activation continuation (in s, or in the field's ramp t ∈ [0, 1])
 
@@ -134,6 +142,7 @@ class Scene:
     discretisation: Discretisation = dataclasses.field(default_factory=Discretisation)
     solver: Solver = dataclasses.field(default_factory=Solver)
     start: Start = dataclasses.field(default_factory=Start)
+    support: Support = dataclasses.field(default_factory=Support)
     continuation: Continuation = dataclasses.field(default_factory=Continuation)
     output: Output = dataclasses.field(default_factory=Output)
 
@@ -172,15 +181,20 @@ class Scene:
         for section, k, default in LATER_KEYS:
             if d[section].get(k) == default:
                 d[section].pop(k)
+        for section, default in LATER_SECTIONS:
+            if d[section] == default:
+                d.pop(section)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
 #: (section, key, default) of the keys added after the first studies were computed: the default is
 #: what every solve did before the key existed
 LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None))
+#: (section, default) of the sections added later, dropped from the hash at their defaults
+LATER_SECTIONS = (("support", {"kind": "free"}),)
 
 _SECTIONS = {"domain": Domain, "director": Director, "discretisation": Discretisation, "solver": Solver,
-             "start": Start, "continuation": Continuation, "output": Output}
+             "start": Start, "support": Support, "continuation": Continuation, "output": Output}
 
 
 # ---------------------------------------------------------------------------- validation helpers
@@ -407,6 +421,15 @@ def validate(sc: Scene) -> Scene:
         _check_econe(sc)
     if st.kind == "lift2d" and sc.model != "3d":
         _fail("start.kind", st.kind, "lift2d (a 2D solve lifted into the slab) is a start of model 3d")
+    _choice("support.kind", sc.support.kind, SUPPORTS)
+    if sc.support.kind == "ends":
+        if d.kind not in ("ribbon", "rectangle"):
+            _fail("support.kind", sc.support.kind, f"held ends are the edges x = min and x = max of a ribbon or a "
+                  f"rectangle (this is '{d.kind}')")
+        if st.kind not in ("auto", "flat"):
+            _fail("start.kind", st.kind, "a sheet with held ends starts flat (auto or flat)")
+        if sc.model == "3d-area":
+            _fail("support.kind", sc.support.kind, "held ends are implemented for every model but 3d-area")
     sc.continuation.step = _number("continuation.step", sc.continuation.step, positive=True)
     o = sc.output
     _bool("output.fields", o.fields)

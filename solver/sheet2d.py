@@ -252,10 +252,14 @@ class Sheet2D:
         activation: a target field ``x -> UFL scalar`` s(x); the activation is then
             ``s0 + t (s(x) - s0)`` with the ramp ``t`` (a Constant, 0 → 1, continued like s), and
             ``opts.s`` is unused. None: the uniform activation ``opts.s`` (the Constant ``s``).
+        held_ends: the edges x = min and x = max of S keep the start's y₁ (rollers: the sheet's
+            length is held, the edges slide in y₂ and y₃). The three points then remove only the
+            rigid motions the rollers leave: A holds y₂ and y₃, B and C hold y₃. The start is not moved.
     """
 
     def __init__(self, msh, opts: Sheet2DOptions, clamp: tuple | None = None,
-                 support: Sequence[Sequence[float]] | None = None, director=None, activation=None) -> None:
+                 support: Sequence[Sequence[float]] | None = None, director=None, activation=None,
+                 held_ends: bool = False) -> None:
         opts.validate()
         check_mesh(msh)
         self.msh, self.opts, self.comm = msh, opts, msh.comm
@@ -364,6 +368,9 @@ class Sheet2D:
             self.bcs.append(dolfinx.fem.dirichletbc(gfun, dofs))
             self._gfun = gfun
         self.support_points = support
+        self.held_ends = held_ends
+        if held_ends and support is None:
+            raise Sheet2DError("held ends need the three support points that remove the remaining rigid motions")
         self.timings = {"setup": time.perf_counter() - t0}
         self._forms()
 
@@ -506,7 +513,7 @@ class Sheet2D:
         bbox = (self.comm.allreduce(float(xg[:, 0].min()), op=MPI.MIN), self.comm.allreduce(float(xg[:, 0].max()), op=MPI.MAX),
                 self.comm.allreduce(float(xg[:, 1].min()), op=MPI.MIN), self.comm.allreduce(float(xg[:, 1].max()), op=MPI.MAX))
         Rot, t = np.eye(3), np.zeros(3)
-        if self.support_points is not None:
+        if self.support_points is not None and not self.held_ends:
             P = np.array([[p[0], p[1], 0.0] for p in self.support_points]).T
             Y = np.asarray(f(P), dtype=float)  # (3, 3): columns A, B, C
             e1 = Y[:, 1] - Y[:, 0]
@@ -528,17 +535,30 @@ class Sheet2D:
 
         self.y.interpolate(start)
         self.y.x.scatter_forward()
+        self._start = start
         if self.support_points is not None:
             A0 = start(np.array([[p] for p in self.support_points[0]] + [[0.0]]))[:, 0]
-            self._support_bcs(A0)
-        self._start = start
+            self._support_bcs(A0, bbox)
 
-    def _support_bcs(self, A0: np.ndarray) -> None:
-        """3-2-1 support: A all of (X, Y, Z); B: X and Z (the chord AB is along Y); C: Z."""
+    def _support_bcs(self, A0: np.ndarray, bbox: tuple[float, float, float, float]) -> None:
+        """3-2-1 support: A all of (X, Y, Z); B: X and Z (the chord AB is along Y); C: Z.
+
+        With held ends: the start's y₁ on the edges x = bbox[0] and x = bbox[1]; A: Y and Z; B, C: Z
+        (B above A in y, C beside it in x: no rotation about the x or the y axis).
+        """
         if self._newton is not None:
             raise RuntimeError("set the start (and the support) before the first solve")
-        fixed = [(0, (0, 1, 2)), (1, (0, 2)), (2, (2,))]
+        fixed = [(0, (1, 2)), (1, (2,)), (2, (2,))] if self.held_ends else [(0, (0, 1, 2)), (1, (0, 2)), (2, (2,))]
         self.bcs = [bc for bc in self.bcs if not getattr(bc, "_nb_support", False)]
+        if self.held_ends:
+            Vx, _ = compat.collapse(self.V.sub(0))
+            x0, x1 = bbox[0], bbox[1]
+            tol = 1e-10 * max(1.0, abs(x1 - x0))
+            dofs = dolfinx.fem.locate_dofs_geometrical(
+                (self.V.sub(0), Vx), lambda x: np.isclose(x[0], x0, atol=tol) | np.isclose(x[0], x1, atol=tol))
+            val = dolfinx.fem.Function(Vx)
+            val.interpolate(lambda x: self._start(x)[0])
+            self.bcs.append(dolfinx.fem.dirichletbc(val, dofs, self.V.sub(0)))
         for ip, comps in fixed:
             px, py = self.support_points[ip]
             for ci in comps:

@@ -94,6 +94,7 @@ class SlabOptions:
     perturbation: float = 1e-2  #: ε of the symmetry-breaking start (0: none)
     seed: int = 1
     support_offset: float = 0.25  #: d of the 3-2-1 support, as a fraction of the extent of S
+    held_ends: bool = False  #: the faces x = min and x = max keep u₁ = 0 (rollers: the length is held); the points then hold only what they leave free
     newton_max_it: int = 300
     newton_atol: float = 1e-10  #: absolute residual tolerance, scaled by h·|S| (energy scale)
     verbose: bool = True
@@ -364,7 +365,10 @@ class SlabProblem:
         if abs(a[0] * b[1] - a[1] * b[0]) < 1e-6 * np.dot(ext, ext) or abs(a[0]) < 1e-9:
             raise SlabError("the 3-2-1 support points are collinear; use another support_offset")
         bcs = []
-        for P, comps in ((P1, (0, 1, 2)), (P2, (1, 2)), (P3, (2,))):
+        # rollers on the end faces leave the translations in y and z and the rotations about x and y:
+        # P1 holds y and z, P2 (beside it in x) and P3 (above it in y) hold z
+        comps_of = ((P1, (1, 2)), (P2, (2,)), (P3, (2,))) if o.held_ends else ((P1, (0, 1, 2)), (P2, (1, 2)), (P3, (2,)))
+        for P, comps in comps_of:
             for i in comps:
                 Vi, _ = compat.collapse(self.V.sub(i))
                 dofs = dolfinx.fem.locate_dofs_geometrical(
@@ -374,6 +378,13 @@ class SlabProblem:
                     raise SlabError(f"support point {P.tolist()} has no dof")
                 zero = dolfinx.fem.Function(Vi)
                 bcs.append(dolfinx.fem.dirichletbc(zero, dofs, self.V.sub(i)))
+        self._n_point_bcs = len(bcs)
+        if o.held_ends:
+            Vx, _ = compat.collapse(self.V.sub(0))
+            tol = 1e-10 * max(1.0, ext[0])
+            dofs = dolfinx.fem.locate_dofs_geometrical(
+                (self.V.sub(0), Vx), lambda x: np.isclose(x[0], lo[0], atol=tol) | np.isclose(x[0], hi[0], atol=tol))
+            bcs.append(dolfinx.fem.dirichletbc(dolfinx.fem.Function(Vx), dofs, self.V.sub(0)))
         return bcs, np.array([P1, P2, P3])
 
     # ------------------------------------------------------------------ starts
@@ -496,10 +507,23 @@ class SlabProblem:
                 "J_max": allmax(float(J.max()) if len(J) else -np.inf, self.comm)}
 
     def _rigid_normalise(self) -> None:
-        """Move the current deformation rigidly so that it satisfies the 3-2-1 support exactly."""
+        """Move the current deformation rigidly so that it satisfies the 3-2-1 support exactly.
+
+        With held ends (rollers) only u₃ is corrected, by the plane a + b x + c y through its values at
+        the three points (an infinitesimal rigid motion: the rollers fix the frame, and the starts of a
+        held sheet are flat plus a small perturbation).
+        """
         P = self.support_points
         vals = self.eval(self.u, P)
         h = float(self.h.value)
+        if self.opts.held_ends:
+            M = np.column_stack([np.ones(3), P[:, 0], P[:, 1]])
+            coef = np.linalg.solve(M, vals[:, 2])
+            Xd = self.V.tabulate_dof_coordinates()
+            U = self.u.x.array.reshape(-1, 3)
+            U[:, 2] -= coef[0] + coef[1] * Xd[: len(U), 0] + coef[2] * Xd[: len(U), 1]
+            self.u.x.scatter_forward()
+            return
         f = P * np.array([1, 1, h]) + vals  # deformed positions (physical; P is on the scaled mesh)
         p1 = f[0]
         v2, v3 = f[1] - p1, f[2] - p1
@@ -796,7 +820,8 @@ class SlabProblem:
                 "pointwise_max": allmax(float(J2.x.array[:n2].max()), self.comm)}
 
     def reactions(self) -> float:
-        """max |R| at the supported dofs (zero for a self-equilibrated free body: the support is stress-free)."""
+        """max |R| at the point-supported dofs (zero for a self-equilibrated body: the points are stress-free;
+        the rollers of held ends carry the sheet's tension and are not counted)."""
         import dolfinx.fem.petsc
         from petsc4py import PETSc
 
@@ -807,7 +832,7 @@ class SlabProblem:
             dolfinx.fem.petsc.assemble_vector(b, r)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         vals = []
-        for bc in self.bcs:
+        for bc in self.bcs[: self._n_point_bcs]:
             idx = bc.dof_indices()[0] if hasattr(bc, "dof_indices") else bc.dof_indices
             n = self.V.dofmap.index_map.size_local * 3
             idx = idx[idx < n]

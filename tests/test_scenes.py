@@ -142,6 +142,7 @@ SMALL = {
     # a 3D slab on a rectangle with a uniform director and a field s(x); the 2D model on the other strip
     "graded-strip": ["h=0.1", "domain.size=0.34", "continuation.step=1.0"],
     "graded-strip-along": ["model=2d-blended-free", "h=0.1", "domain.size=0.2", "continuation.step=0.5"],
+    "graded-strip-held": ["model=2d-blended-free", "h=0.1", "domain.size=0.25", "continuation.step=0.5"],
 }
 SPEC_KEYS = ("scene", "model", "h", "s0", "s", "versions", "ranks", "dofs", "wall_time_s", "continuation_steps",
              "newton_iterations", "converged", "failure", "stable", "negative_eigenvalues", "flat", "energy",
@@ -193,6 +194,10 @@ def test_every_builtin_scene_solves_serially_and_on_two_ranks(name, tmp_path):
     elif name in ("cone", "spiral", "anticone"):  # the closed-form cone (forms.defects), computed only for them
         assert s1["reference"]["prediction"]["kind"] == ("excess cone" if name == "anticone" else "cone")
     else:  # the heated ribbon and the graded strips have no closed-form reference in the summary
+        if name == "graded-strip-held":  # the rollers: the ends keep their x
+            with open(tmp_path / "np1" / "midsurface.csv") as fh:
+                rows = [list(map(float, r)) for r in list(csv.reader(fh))[1:]]
+            assert max(abs(r[2] - r[0]) for r in rows if r[0] in (0.0, 1.0)) < 1e-10
         assert s1["reference"] is None
 
 
