@@ -549,12 +549,20 @@ def _defect_reference(sc: Scene):
 
 
 def _defect_cone(sc: Scene):
-    """The closed-form cone (or e-cone) of the scene's +1 defect, in the scene's 2D model's metric."""
-    from nemablend.forms.defects import DefectCone
+    """The closed-form cone (or e-cone) of the scene's +1 defect, in the metric of the scene's model family
+    (free thickness, or det C = 1 for the paper's model, its stretching part and ``3d-area``)."""
     from nemablend.forms.energies import AREA_PRESERVING, FREE_THICKNESS
 
-    em = AREA_PRESERVING if sc.model in ("2d-blended", "2d-stretch") else FREE_THICKNESS
-    return DefectCone(sc.s0, float(sc.s), sc.director.alpha_deg, model=em)
+    return _cone(float(sc.s0), float(sc.s), float(sc.director.alpha_deg), FREE_THICKNESS if sc.free_thickness else AREA_PRESERVING)
+
+
+@functools.lru_cache(maxsize=8)
+def _cone(s0: float, s: float, alpha_deg: float, model: str):
+    """One DefectCone per cone, so that its e-cones (SLSQP solves, cached by the cone) are computed once per
+    run: the e-cone start and the diagnostics ask for the same one."""
+    from nemablend.forms.defects import DefectCone
+
+    return DefectCone(s0, s, alpha_deg, model=model)
 
 
 def measurement_annulus(sc: Scene) -> tuple[float, float]:
