@@ -199,10 +199,14 @@ def run_study(out: str | Path, base: Scene, cfg: SceneStudy, comm=MPI.COMM_WORLD
 def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], predictions: dict | None = None) -> dict:
     """Tables, figure and results.json from the stored points."""
     store = PointStore(out)
+    held = base.support.kind == "ends"
     rows = []
     for key, sc in pts.items():
         s = store.load(key) if (store.folder(key) / "summary.json").is_file() else None
         bound = stretching_bound(sc)
+        area = bound[1] if bound else None
+        if held:  # the pointwise minimum is not reached by a held sheet: F₁ comes from the 2D points (below)
+            bound = None
         row = {"model": sc.model, "h": sc.h, "level": point_level(key), "size": sc.domain.size,
                "converged": bool(s and s.get("converged")), "stable": s.get("stable") if s else None,
                "flat": s.get("flat") if s else None, "dofs": sum(v for v in (s or {}).get("dofs", {}).values()
@@ -217,6 +221,8 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
             E = float(s["energy"]["total"])
             row.update({"E": E, "E_per_area": E / A, "F1": F1, "A": A, "excess_per_area": (E - sc.h * F1) / A,
                         "c3": (E - sc.h * F1) / (sc.h ** 3 * A)})
+        if held and s and s.get("converged") and area:
+            row.update({"E": float(s["energy"]["total"]), "A": area, "E_stretching": s["energy"].get("stretching")})
         g = (s or {}).get("interior_geometry") if row["converged"] else None
         if g:  # the heated ribbon's K < 0 diagnostics (run._heated_ribbon_geometry)
             Kt = g.get("K_target_mean")
@@ -226,6 +232,8 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
         rows.append(row)
     finest = min(cfg.levels)
     by = {(r["model"], r["h"], r["level"]): r for r in rows}
+    if held:
+        _held_reference(rows, by, cfg, finest)
     gaps, fits = [], {}
     ref = "3d" if "3d" in cfg.models else None
     for h in sorted(cfg.hs):
@@ -236,6 +244,11 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
             if a and b and "E" in a and "E" in b:
                 gaps.append({"model": m, "h": h, "gap_per_area": (a["E"] - b["E"]) / a["A"],
                              "gap_over_h3": (a["E"] - b["E"]) / (a["A"] * h ** 3)})
+    if held and ref is not None:  # the model without any ∇J term: h F₁ on this flat state (see _held_reference)
+        for h in sorted(cfg.hs):
+            a = by.get((ref, h, finest))
+            if a and "c3" in a:
+                gaps.append({"model": NO_GRADJ, "h": h, "gap_per_area": a["excess_per_area"], "gap_over_h3": a["c3"]})
     for m in sorted({g["model"] for g in gaps}):  # a set: sorted, so results.json is the same on every run
         g = [x for x in gaps if x["model"] == m]
         fits[m] = fit_slope([x["h"] for x in g], [x["gap_per_area"] for x in g], finest=3)
@@ -253,12 +266,38 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
     return res
 
 
+#: the label of the comparison with no ∇J term at all (held scenes: E = h F₁ on their flat state)
+NO_GRADJ = "no ∇J term (h F₁)"
+
+
+def _held_reference(rows: list[dict], by: dict, cfg: SceneStudy, finest: float) -> None:
+    """F₁ of a held (frustrated) scene, where the pointwise minimum of f₁ is not reached.
+
+    F₁ is the minimum of ∫ f₁ over the held states, the O(h) term. A 2D free-thickness point at h is
+    y_h = y₀ + O(h²) with y₀ that minimiser, and F₁ is stationary at y₀, so its stretching energy is
+    h F₁ + O(h⁵): F₁(h) = (stretching part of the finest 2D relaxed (else fibre-normal) point)/h, with
+    that point's discretisation error. On a flat state the curvature terms of f₃ vanish, so h F₁ is also
+    the energy of a model with no ∇J term, to O(h⁵), and c₃ = (E − h F₁)/(h³ A) the O(h³) coefficient.
+    """
+    src = next((m for m in ("2d-blended-free-relaxed", "2d-blended-free") if m in cfg.models), None)
+    for r in rows:
+        b = by.get((src, r["h"], finest)) if src else None
+        if "E" not in r or not b or b.get("E_stretching") is None:
+            continue
+        F1, A, E, h = b["E_stretching"] / r["h"], r["A"], r["E"], r["h"]
+        r.update({"E_per_area": E / A, "F1": F1, "F1_from": f"{src} r{finest:g}", "excess_per_area": (E - h * F1) / A,
+                  "c3": (E - h * F1) / (h ** 3 * A)})
+
+
 def _write(out: Path, base: Scene, cfg: SceneStudy, res: dict) -> None:
     from nemablend.solver.output import atomic_write_json, atomic_write_text
 
     cols = ["model", "h", "level", "size", "dofs", "newton", "converged", "stable", "flat", "E_per_area", "c3"]
+    f1_text = ("F₁ = min ∫ f₁ over the held states, from the stretching part of the finest 2D relaxed point at each h "
+               "(h F₁ + O(h⁵)); on this flat state h F₁ is also the energy with no ∇J term"
+               if base.support.kind == "ends" else "F₁ = ∫ f₁,min dA of the model's family")
     text = [f"# h-study of the scene `{base.name}`\n",
-            "c3 = (E − h F₁)/(h³ A): the O(h³) coefficient of the energy per area (F₁ = ∫ f₁,min dA of the model's family).\n",
+            f"c3 = (E − h F₁)/(h³ A): the O(h³) coefficient of the energy per area ({f1_text}).\n",
             "## Points\n", markdown_table(res["points"], cols, fmt="{:.8g}")]
     if res.get("excess_rates"):
         text += ["fitted rates of the excess over the stretching bound ((E − h F₁)/A ≈ C h^p, finest level, the "

@@ -96,3 +96,37 @@ def test_scene_study_analysis_of_synthetic_points(tmp_path):
         assert abs(r["H_rms_over_sqrt_minus_K"] - 0.02 / np.sqrt(0.2)) < 1e-12
     text = (tmp_path / "tables.md").read_text()
     assert "Interior geometry" in text and "p = 3.00" in text and "p = 2.00" in text
+
+
+def test_held_scene_study_takes_F1_from_the_2d_stretching_part(tmp_path):
+    """A held (frustrated) scene does not reach the pointwise minimum of f₁, so its F₁ is the stretching
+    part of the finest 2D relaxed point at each h (h F₁ + O(h⁵)). Synthetic points: every model has the
+    same O(h) term h F₁* (F₁* above the pointwise bound), the relaxed 2D point stores it as its stretching
+    part, and the models differ by their O(h³) coefficients. The analysis must return c₃ = each model's
+    coefficient, and the gap to "no ∇J term" must be the 3D slab's h³ c₃ (rate 3)."""
+    from nemablend.solver import hstudy
+    from nemablend.solver import scene as scn
+
+    base = scn.load("graded-strip-held")
+    cfg = hstudy.SceneStudy(hs=(0.1, 0.05, 0.025), models=("3d", "2d-blended-free", "2d-blended-free-relaxed"),
+                            levels=(1.0,))
+    pts = hstudy.plan(base, cfg)
+    store = PointStore(tmp_path)
+    c3 = {"3d": 0.13, "2d-blended-free": 0.28, "2d-blended-free-relaxed": 0.125}
+    for key, sc in pts.items():
+        F1, A = hstudy.stretching_bound(sc)
+        F1_held = 1.07 * F1 / A  # per area: the held sheet's O(h) term lies above the pointwise bound
+        E = (sc.h * F1_held + c3[sc.model] * sc.h ** 3) * A
+        store.folder(key).mkdir(parents=True)
+        (store.folder(key) / "summary.json").write_text(json.dumps(
+            {"converged": True, "stable": True, "flat": True, "dofs": {"y": 10}, "newton_iterations": {"total": 1},
+             "wall_time_s": {"total": 1.0}, "energy": {"total": E, "stretching": sc.h * F1_held * A}}))
+    res = hstudy.analyse(tmp_path, base, cfg, pts)
+    for r in res["points"]:
+        assert abs(r["c3"] - c3[r["model"]]) < 1e-9, r
+        assert r["F1_from"] == "2d-blended-free-relaxed r1"
+    gap = [g for g in res["gaps"] if g["model"] == hstudy.NO_GRADJ]
+    assert len(gap) == 3 and all(abs(g["gap_over_h3"] - c3["3d"]) < 1e-9 for g in gap)
+    assert abs(res["gap_rates"][hstudy.NO_GRADJ]["slope"] - 3) < 1e-6
+    assert abs(res["gap_rates"]["2d-blended-free"]["slope"] - 3) < 1e-6
+    assert "min ∫ f₁ over the held states" in (tmp_path / "tables.md").read_text()
