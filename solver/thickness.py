@@ -49,6 +49,7 @@ from mpi4py import MPI
 from nemablend.forms import SphereRibbon
 from nemablend.forms.energies import (AREA_PRESERVING, FREE_THICKNESS, kl_profile, min_stretching_density, rho)
 from nemablend.solver.mpiutils import print0
+from nemablend.solver.output import atomic_path, atomic_write_text
 from nemablend.solver.study import PointStore, loglog_plot, markdown_table, read_midsurface, run_points, surface_distance
 
 MODELS_2D = ("2d-blended", "2d-blended-free", "2d-stretch")
@@ -650,7 +651,7 @@ def run_study(out: str | Path, cfg: StudyConfig, comm=MPI.COMM_WORLD, analyse_on
                 _check_stored_points(store, specs, cfg)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1, default=list) + "\n")
+        atomic_write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=1, default=list) + "\n")
     comm.Barrier()
     t0 = time.perf_counter()
 
@@ -893,7 +894,7 @@ def analyse(out: Path, cfg: StudyConfig, specs: dict | None = None) -> dict:
     chk = load("critical_3d_check")
     res["critical_check"] = chk["states"] if chk else []
     res["tables"] = write_tables(out, res, cfg)
-    (out / "results.json").write_text(json.dumps(_clean(res), indent=1) + "\n")
+    atomic_write_text(out / "results.json", json.dumps(_clean(res), indent=1) + "\n")
     return _clean(res)
 
 
@@ -922,7 +923,8 @@ def _profile_figure(path: Path, rows_p: list, store: PointStore, hs: Sequence[fl
     ax.set_ylabel("(φ − x₃)/h")
     ax.set_title("(c) φ(x₃) at (L/2, 1/2): 3D vs eq. phi_powers with J")
     ax.legend(fontsize=7)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -1050,7 +1052,7 @@ def write_tables(out: Path, res: dict, cfg: StudyConfig) -> str:
             res["critical_check"], ["h", "size", "layers", "dofs", "negative_eigenvalues", "negative_eigenvalues_10kappa",
                                     "stable", "newton_iterations", "midsurface_z_span"]))
     text = "\n".join(md)
-    (out / "tables.md").write_text(text)
+    atomic_write_text(out / "tables.md", text)
     return text
 
 
@@ -1113,9 +1115,9 @@ def segment_check(out: str | Path, h: float, cfg: StudyConfig, comm=MPI.COMM_WOR
             rows.append(row)
         res = {"h": h, "size": size, "rows": rows}
         cols = list(dict.fromkeys(c for row in rows for c in row))
-        (out / "segment_check.md").write_text(f"# segment length check, h = {h}, 3D size {size:.4g} (ℓ = {ell:.4f})\n\n"
-                                              + markdown_table(rows, cols))
-        (out / "segment_check.json").write_text(json.dumps(_clean(res), indent=1) + "\n")
+        atomic_write_text(out / "segment_check.md", f"# segment length check, h = {h}, 3D size {size:.4g} "
+                          f"(ℓ = {ell:.4f})\n\n" + markdown_table(rows, cols))
+        atomic_write_text(out / "segment_check.json", json.dumps(_clean(res), indent=1) + "\n")
     return comm.bcast(res, root=0)
 
 

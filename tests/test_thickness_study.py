@@ -147,6 +147,22 @@ def test_rerun_skips_finished_points(quick, capsys):
     assert json.dumps(res2["energy"]) == json.dumps(res["energy"])
 
 
+@pytest.mark.parametrize("nprocs", [1, 2])
+def test_demo_script_reuses_the_quick_points(quick, nprocs):
+    """``demos/thickness_study.py --quick`` itself (argument parsing, the collective main, the tables),
+    serially and under ``mpirun -n 2``, on the fixture's folder: the script's ``--quick`` must be the
+    library's QUICK (every point is found with its settings and skipped, none solved again) and its
+    tables the fixture's."""
+    from helpers import run_script
+
+    out, cfg, res = quick
+    proc = run_script("demos/thickness_study.py", ["--quick", "--out", str(out)], nprocs=nprocs, timeout=600)
+    assert proc.stdout.count("done before, skipped") == len(res["energy"]) * len(cfg.models), proc.stdout[-2000:]
+    assert "solving" not in proc.stdout
+    again = json.loads((out / "results.json").read_text())
+    assert json.dumps(again["energy"]) == json.dumps(res["energy"])
+
+
 def test_rerun_with_other_settings_is_refused(quick):
     """A finished point is never relabelled: rerunning the folder with another 2D size is refused,
     naming the point and the settings that differ, before config.json is rewritten."""
