@@ -22,7 +22,9 @@ shallow cone a bending h³ k₃ ln(b/a) Δ/2 (k₃ = 32/3): the sheet stays flat
 
 **Run.** ``mpirun -n 2 .venv/bookworm/bin/python demos/spiral.py --out results/spiral --size 0.2``
 (each α is the built-in scene ``spiral``: ``nemablend solve spiral --set director.alpha_deg=30``).
-Writes spiral.json, spiral.png and one folder per run (summary.json, midsurface.csv).
+Writes spiral.json, spiral.png and one folder per run (summary.json, midsurface.csv). Another
+actuation: ``--s 0.25`` (or ``--set s=0.25``); α_flat, the predictions, the curves and the table's
+header follow the resolved scene's s₀ and s.
 """
 from __future__ import annotations
 
@@ -39,7 +41,7 @@ from nemablend.solver import scene
 from nemablend.solver.mpiutils import print0
 from nemablend.solver.run import solve
 
-S0, S = 0.5, 0.0
+S0, S = 0.5, 0.0  # the defaults of --s0 / --s (and of the scene)
 MODELS = {"2d-blended": "area-preserving", "2d-blended-free": "free-thickness"}
 
 
@@ -49,6 +51,16 @@ def parse_alphas(text: str, flat: float) -> list[float]:
     for tok in (t.strip() for t in text.split(",") if t.strip()):
         out.append(flat + float(tok[4:] or 0.0) if tok.startswith("flat") else float(tok))
     return out
+
+
+def scene_orders(overrides: list[str], s0: float = S0, s: float = S) -> tuple[float, float]:
+    """The order parameters (s₀, s) the runs will have: ``--s0``/``--s`` then any ``--set s0=…``/``--set
+    s=…`` (the later wins, as in the solve), read back from the resolved scene so that α_flat, the
+    predicted curves and the table's header are those of the scene that is solved."""
+    sc = scene.load("spiral", [f"s0={s0!r}", f"s={s!r}", *overrides])
+    if isinstance(sc.s, str):
+        raise SystemExit(f"demos/spiral.py needs a uniform s (a number), not the expression {sc.s!r}")
+    return float(sc.s0), float(sc.s)
 
 
 def record(alpha: float, model: str, s: dict, wall: float) -> dict:
@@ -72,7 +84,7 @@ def record(alpha: float, model: str, s: dict, wall: float) -> dict:
     return row
 
 
-def plot(rows: list[dict], flat: float, path: Path, h: float) -> None:
+def plot(rows: list[dict], flat: float, path: Path, h: float, s0: float = S0, s: float = S) -> None:
     """β(α) and Δ(α), computed points on the predicted curves (rank 0)."""
     import matplotlib
 
@@ -81,7 +93,7 @@ def plot(rows: list[dict], flat: float, path: Path, h: float) -> None:
     import numpy as np
 
     al = np.linspace(0.0, 90.0, 361)
-    pred = [DefectCone(S0, S, a) for a in al]
+    pred = [DefectCone(s0, s, a) for a in al]
     ctt = np.array([p.c_tt for p in pred])
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9.0, 3.6), dpi=90)
     below = ctt < 1
@@ -110,14 +122,13 @@ def plot(rows: list[dict], flat: float, path: Path, h: float) -> None:
     ax2.text(flat + 1, 0.6, "cone side: Δ > 0\nexcess side: Δ < 0", fontsize=7)
     ax1.legend(fontsize=7, loc="lower right")
     ax2.legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"spiral +1 defect, s0 = {S0} → s = {S}, h = {h}: computed (markers) vs metric prediction", fontsize=9)
+    fig.suptitle(f"spiral +1 defect, s0 = {s0} → s = {s}, h = {h}: computed (markers) vs metric prediction", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
 
 def main(argv=None) -> int:
-    flat = alpha_flat_deg(S0, S)
     ap = argparse.ArgumentParser(description="Spiral defects: cones, the flat sheet, excess cones (module docstring).")
     ap.add_argument("--out", default="results/spiral")
     ap.add_argument("--size", type=float, default=0.2, help="in-plane element size (default 0.2)")
@@ -125,17 +136,21 @@ def main(argv=None) -> int:
     ap.add_argument("--alphas", default="0,15,30,flat-5,flat,flat+5,60",
                     help="director angles (deg) for the paper's model; 'flat±d' = α_flat ± d")
     ap.add_argument("--free-alphas", default="30,flat", help="the same for the free-thickness model ('' for none)")
+    ap.add_argument("--s0", type=float, default=S0, help=f"order parameter at cross-linking (default {S0})")
+    ap.add_argument("--s", type=float, default=S, help=f"actuated order parameter (default {S}; --set s=… also works)")
     ap.add_argument("--step", type=float, default=0.5, help="first continuation step in s")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="any other key of the scene (nemablend scenes --keys)")
     a = ap.parse_args(argv)
     out = Path(a.out)
+    s0, s_act = scene_orders(a.overrides, a.s0, a.s)
+    flat = alpha_flat_deg(s0, s_act)
     runs = [(al, "2d-blended") for al in parse_alphas(a.alphas, flat)]
     runs += [(al, "2d-blended-free") for al in parse_alphas(a.free_alphas, flat)]
     rows = []
     for al, model in runs:
         sets = [f"director.alpha_deg={al!r}", f"model={model}", f"h={a.h}", f"domain.size={a.size}",
-                f"continuation.step={a.step}", f"s0={S0}", f"s={S}", "solver.verbose=false",
+                f"continuation.step={a.step}", f"s0={s0!r}", f"s={s_act!r}", "solver.verbose=false",
                 "output.fields=false", "output.png=false"] + a.overrides
         t0 = time.perf_counter()
         s = solve(scene.load("spiral", sets), out / f"{model}-alpha{al:.3f}").summary
@@ -147,25 +162,25 @@ def main(argv=None) -> int:
                f"(pred {row['predicted']['deficit']:+.4f})  E/(h f1min A) - 1 = "
                f"{row['energy_over_bound_minus_1'] if row['energy_over_bound_minus_1'] is not None else float('nan'):+.2e}  "
                f"({row['wall_time_s']:.0f} s)")
-    table = {"s0": S0, "s": S, "h": a.h, "size": a.size, "alpha_flat_deg": flat,
-             "f1min": {m: float(min_stretching_density(S0, S, em)) for m, em in MODELS.items()},
-             "flat_window_estimate": flat_window(a.h, flat), "runs": rows}
+    table = {"s0": s0, "s": s_act, "h": a.h, "size": a.size, "alpha_flat_deg": flat,
+             "f1min": {m: float(min_stretching_density(s0, s_act, em)) for m, em in MODELS.items()},
+             "flat_window_estimate": flat_window(a.h, flat, s0=s0, s=s_act), "runs": rows}
     from mpi4py import MPI
 
     if MPI.COMM_WORLD.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
         (out / "spiral.json").write_text(json.dumps(table, indent=1, default=float))
-        plot(rows, flat, out / "spiral.png", a.h)
+        plot(rows, flat, out / "spiral.png", a.h, s0, s_act)
     print0(f"results in {out}/: spiral.json, spiral.png")
     return 0 if all(r["converged"] for r in rows) else 1
 
 
-def flat_window(h: float, flat: float, a: float = 0.05, b: float = 1.0) -> dict:
+def flat_window(h: float, flat: float, a: float = 0.05, b: float = 1.0, s0: float = S0, s: float = S) -> dict:
     """Scaling estimate of the flat window: flat when Y Δ² b²/(32π) < h³ k₃ ln(b/a) Δ/2 (module docstring),
     with Y = 12 h (2μ(1 + 2)·2h, μ = 2 in f₁'s units) and k₃ = 32/3; |dΔ/dα| at α_flat converts it to degrees."""
     k3, Y = 32.0 / 3.0, 12.0 * h
     dmax = 16 * math.pi * h ** 3 * k3 * math.log(b / a) / (Y * b * b)
-    lam1 = DefectCone(S0, S).lambda1
+    lam1 = DefectCone(s0, s).lambda1
     slope = 2 * math.pi * (lam1 ** -2 - lam1 ** 2) * math.sin(2 * math.radians(flat)) * math.pi / 180  # |dΔ/dα| per degree
     return {"deficit": dmax, "alpha_deg": dmax / slope, "note": "scaling estimate (prefactors of a flat disclination "
             "in an isotropic sheet and of a shallow ideal cone); the window grows like h²"}

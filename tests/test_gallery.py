@@ -198,3 +198,32 @@ def test_anticone_demo_folds_into_a_two_fold_econe(tmp_path):
         assert r["stretching_excess"] > 0
         E[nprocs] = r["energy"]["total"]
     assert E[2] == pytest.approx(E[1], rel=1e-8)
+
+
+def test_spiral_demo_takes_s_from_the_scene():
+    """``demos/spiral.py --set s=0.25`` (or ``--s 0.25``): α_flat ('flat' in the α list), the table's
+    s and the flat-window estimate are those of s = 1/4, not the default s = 0. Reference: the closed
+    form tan α_flat = λ1 = ρ^(1/4), ρ = (1 + s)/(1 + s0) (docs/theory.md); no solve."""
+    import importlib.util
+    from pathlib import Path
+
+    from nemablend.forms.defects import alpha_flat_deg
+
+    path = Path(__file__).resolve().parents[1] / "demos" / "spiral.py"
+    spec = importlib.util.spec_from_file_location("spiral_demo", path)
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    lam1 = (1.25 / 1.5) ** 0.25
+    flat_ref = math.degrees(math.atan(lam1))  # 43.6947°
+    for overrides, kw in ((["s=0.25"], {}), ([], {"s": 0.25}), (["s=0.25"], {"s": 0.0})):
+        s0, s = demo.scene_orders(overrides, **kw)
+        assert (s0, s) == (0.5, 0.25)
+        flat = alpha_flat_deg(s0, s)
+        assert flat == pytest.approx(flat_ref, abs=1e-12)
+        assert demo.parse_alphas("flat,flat+5,60", flat) == pytest.approx([flat_ref, flat_ref + 5, 60.0], abs=1e-12)
+    assert demo.scene_orders([]) == (0.5, 0.0)
+    # the window in degrees is Δmax / |dΔ/dα| with |dΔ/dα| = 2π(λ1⁻² − λ1²) sin 2α_flat (per radian)
+    win = demo.flat_window(0.01, flat_ref, s0=0.5, s=0.25)
+    slope = 2 * math.pi * (lam1 ** -2 - lam1 ** 2) * math.sin(2 * math.radians(flat_ref)) * math.pi / 180
+    assert win["alpha_deg"] == pytest.approx(win["deficit"] / slope, rel=1e-12)
+    assert win["alpha_deg"] != pytest.approx(demo.flat_window(0.01, flat_ref)["alpha_deg"], rel=1e-3)
