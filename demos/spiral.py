@@ -80,7 +80,7 @@ def record(alpha: float, model: str, s: dict, wall: float) -> dict:
            "half_angle_deg": ref.get("half_angle_deg"), "half_angle_error_deg": ref.get("half_angle_error_deg"),
            "deficit_length": gb.get("deficit_length"), "deficit_kg": gb.get("deficit_kg"),
            "K_integral_annulus": gb.get("K_integral_polyhedral"), "folds": ref.get("folds"),
-           "annulus": ref.get("annulus"), "failure": s["failure"]}
+           "econe": ref.get("econe"), "annulus": ref.get("annulus"), "failure": s["failure"]}
     return row
 
 
