@@ -234,7 +234,7 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
     by = {(r["model"], r["h"], r["level"]): r for r in rows}
     if held:
         _held_reference(rows, by, cfg, finest)
-    gaps, fits = [], {}
+    gaps, fits, excluded = [], {}, []
     ref = "3d" if "3d" in cfg.models else None
     for h in sorted(cfg.hs):
         for m in cfg.models:
@@ -242,12 +242,16 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
                 continue
             a, b = by.get((ref, h, finest)), by.get((m, h, finest))
             if a and b and "E" in a and "E" in b:
+                if not (a["stable"] and b["stable"] and a["flat"] == b["flat"]):  # two different states
+                    excluded.append({"model": m, "h": h, "reason": f"3d stable {a['stable']}, flat {a['flat']}; "
+                                                                   f"{m} stable {b['stable']}, flat {b['flat']}"})
+                    continue
                 gaps.append({"model": m, "h": h, "gap_per_area": (a["E"] - b["E"]) / a["A"],
                              "gap_over_h3": (a["E"] - b["E"]) / (a["A"] * h ** 3)})
     if held and ref is not None:  # the model without any ∇J term: h F₁ on this flat state (see _held_reference)
         for h in sorted(cfg.hs):
             a = by.get((ref, h, finest))
-            if a and "c3" in a:
+            if a and "c3" in a and a["stable"] and a["flat"]:
                 gaps.append({"model": NO_GRADJ, "h": h, "gap_per_area": a["excess_per_area"], "gap_over_h3": a["c3"]})
     for m in sorted({g["model"] for g in gaps}):  # a set: sorted, so results.json is the same on every run
         g = [x for x in gaps if x["model"] == m]
@@ -260,7 +264,7 @@ def analyse(out: Path, base: Scene, cfg: SceneStudy, pts: dict[str, Scene], pred
         if len(r) >= 2:
             excess[m] = fit_slope([x["h"] for x in r], [x["excess_per_area"] for x in r], finest=3)
     res = {"scene": base.to_dict(), "config": dataclasses.asdict(cfg), "points": rows, "gaps": gaps,
-           "gap_rates": fits, "excess_rates": excess, "predictions": predictions or {}}
+           "gaps_excluded": excluded, "gap_rates": fits, "excess_rates": excess, "predictions": predictions or {}}
     res = json.loads(json.dumps(res, default=lambda o: list(o) if isinstance(o, (tuple, set)) else str(o)))
     _write(out, base, cfg, res)
     return res
@@ -282,8 +286,8 @@ def _held_reference(rows: list[dict], by: dict, cfg: SceneStudy, finest: float) 
     src = next((m for m in ("2d-blended-free-relaxed", "2d-blended-free") if m in cfg.models), None)
     for r in rows:
         b = by.get((src, r["h"], finest)) if src else None
-        if "E" not in r or not b or b.get("E_stretching") is None:
-            continue
+        if "E" not in r or not b or b.get("E_stretching") is None or not (b["flat"] and b["stable"]):
+            continue  # F₁ is read off the flat branch only (a buckled sheet's stretching part is not h F₁)
         F1, A, E, h = b["E_stretching"] / r["h"], r["A"], r["E"], r["h"]
         r.update({"E_per_area": E / A, "F1": F1, "F1_from": f"{src} r{finest:g}", "excess_per_area": (E - h * F1) / A,
                   "c3": (E - h * F1) / (h ** 3 * A)})
@@ -318,6 +322,9 @@ def _write(out: Path, base: Scene, cfg: SceneStudy, res: dict) -> None:
                  markdown_table(res["gaps"], ["model", "h", "gap_per_area", "gap_over_h3"], fmt="{:.4g}"),
                  "fitted rates (|E_3d − E_model|/A ≈ C h^p over the finest three h): "
                  + ", ".join(f"{m}: p = {f['slope']:.2f}" for m, f in sorted(res["gap_rates"].items())) + "\n"]
+    if res.get("gaps_excluded"):
+        text += ["Left out of the gaps (the two points are not the same state: a saddle, or flat against curved):\n",
+                 markdown_table(res["gaps_excluded"], ["model", "h", "reason"])]
     atomic_write_text(out / "tables.md", "\n".join(text))
     atomic_write_json(out / "results.json", res)
     _figure(out / "c3.png", base, cfg, res)
