@@ -130,3 +130,16 @@ def test_held_scene_study_takes_F1_from_the_2d_stretching_part(tmp_path):
     assert abs(res["gap_rates"][hstudy.NO_GRADJ]["slope"] - 3) < 1e-6
     assert abs(res["gap_rates"]["2d-blended-free"]["slope"] - 3) < 1e-6
     assert "min ∫ f₁ over the held states" in (tmp_path / "tables.md").read_text()
+    # the thinnest 3D point a saddle, the thinnest 2D points buckled: no gap compares them, and the
+    # buckled relaxed point gives no F₁ (so no c₃ at that h)
+    for key, sc in pts.items():
+        if sc.h == 0.025:
+            f = store.folder(key) / "summary.json"
+            d = json.loads(f.read_text())
+            d.update({"stable": False} if sc.model == "3d" else {"flat": False})
+            f.write_text(json.dumps(d))
+    res = hstudy.analyse(tmp_path, base, cfg, pts)
+    assert {(g["model"], g["h"]) for g in res["gaps_excluded"]} == {("2d-blended-free", 0.025),
+                                                                  ("2d-blended-free-relaxed", 0.025)}
+    assert all(g["h"] != 0.025 for g in res["gaps"])
+    assert all(("c3" in r) == (r["h"] != 0.025) for r in res["points"])
