@@ -36,6 +36,7 @@ from pathlib import Path
 from nemablend.forms.defects import DefectCone
 from nemablend.solver import scene
 from nemablend.solver.mpiutils import print0
+from nemablend.solver.output import atomic_path, atomic_write_text
 from nemablend.solver.run import solve
 
 S0 = 0.5
@@ -97,7 +98,8 @@ def plot(rows: list[dict], path: Path, model: str = "2d-blended-free") -> None:
     ax2.set_ylim(bottom=0)
     fig.suptitle(f"anticone (radial +1 defect), s0 = {S0}: 2-fold e-cones, {model}", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 
@@ -165,7 +167,7 @@ def main(argv=None) -> int:
 
     if MPI.COMM_WORLD.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "anticone.json").write_text(json.dumps(table, indent=1, default=float))
+        atomic_write_text(out / "anticone.json", json.dumps(table, indent=1, default=float))
         plot(rows, out / "anticone.png", a.model)
     print0(f"results in {out}/: anticone.json, anticone.png")
     return 0 if all(r["converged"] for r in rows) else 1

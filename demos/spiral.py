@@ -39,6 +39,7 @@ from nemablend.forms.defects import DefectCone, alpha_flat_deg
 from nemablend.forms.energies import min_stretching_density
 from nemablend.solver import scene
 from nemablend.solver.mpiutils import print0
+from nemablend.solver.output import atomic_path, atomic_write_text
 from nemablend.solver.run import solve
 
 S0, S = 0.5, 0.0  # the defaults of --s0 / --s (and of the scene)
@@ -124,7 +125,8 @@ def plot(rows: list[dict], flat: float, path: Path, h: float, s0: float = S0, s:
     ax2.legend(fontsize=7, loc="upper right")
     fig.suptitle(f"spiral +1 defect, s0 = {s0} → s = {s}, h = {h}: computed (markers) vs metric prediction", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 
@@ -169,7 +171,7 @@ def main(argv=None) -> int:
 
     if MPI.COMM_WORLD.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "spiral.json").write_text(json.dumps(table, indent=1, default=float))
+        atomic_write_text(out / "spiral.json", json.dumps(table, indent=1, default=float))
         plot(rows, flat, out / "spiral.png", a.h, s0, s_act)
     print0(f"results in {out}/: spiral.json, spiral.png")
     return 0 if all(r["converged"] for r in rows) else 1
