@@ -43,6 +43,7 @@ VARIANTS: dict[str, dict] = {
     "geodesic": {"geodesic": True},
     "extrap": {"extrapolate": 6},
     "scaled": {"start": "scaled"},  # the sphere family with its scale optimised (golden section)
+    "scaled_zone": {"start": "scaled", "multiplier": "zone"},  # the same with the zone's multiplier (the default start's)
     "geo_free": {"geodesic": True, "geodesic_ratio": 1e30},
     "geo_ext": {"geodesic": True, "geodesic_ratio": 1e30, "extrapolate": 6},
 }
