@@ -11,7 +11,10 @@ s₀ = ½ → s = 1) with its defaults, except the mesh and, to keep I/O out of 
 Each solve runs in its own process (``--child``): the child imports dolfinx, notes its resident
 memory, calls :func:`nemablend.solver.run.solve` and reports, per rank, the peak resident set
 (``getrusage(RUSAGE_SELF).ru_maxrss``, the kernel's high-water mark of the process) and the resident
-set before the solve (imports only); rank 0 prints one JSON line. The parent (``--suite``) starts the
+set before the solve (imports only); in 3D also the high-water mark when the lift2d start returns
+(``after_start_mb``: what the 2D start alone reached). It also keeps every Newton solver it creates
+(by wrapping ``InertiaNewton.__init__``, in the child only) to report their ``timings`` (assembly,
+factorisation + solve, line search; ``newton_phases``). Rank 0 prints one JSON line. The parent (``--suite``) starts the
 child under ``nice -n 10`` and, for 2 ranks, ``mpirun -n 2 --allow-run-as-root --oversubscribe``;
 it records ``os.getloadavg()`` before and after, reads the child's ``summary.json`` (dofs, Newton
 iterations, the wall-time phases, kernels compiled) and appends a line to
@@ -26,16 +29,18 @@ Derived numbers (``--report``, which writes ``table.md`` and ``docs/figures/scal
   time is ``solve − start_sheet2d.wall_time_solve − lift`` and its iterations are the summary's
   ``newton_iterations.total`` (the 3D ones; the start's are in ``start_sheet2d``);
 * time per Newton iteration = that time / those iterations; assembly per iteration likewise from
-  ``wall_time_s.assemble`` (the Newton's residual and Hessian assembly; the rest is the MUMPS
-  factorisation and solve, the line search and the augmented-Lagrangian updates);
+  ``wall_time_s.assemble`` (the Newton's residual and Hessian assembly), factorisation + solve per
+  iteration from ``newton_phases`` (the MUMPS LDLᵀ with its inertia, every shift included);
 * repeated points: the median, and the spread (max − min)/median as the measured noise;
 * slopes: least-squares fits of log(time per iteration) and log(peak memory − imports) against
-  log(dofs) over the three largest points of each curve (:func:`fit_slope`);
+  log(dofs) over the three largest points of each curve (:func:`fit_slope`), and a line through the
+  peak memory (:func:`fit_affine`: a fixed part and a cost per dof); the same fits without the
+  largest point predict it, which checks the extrapolation over one step;
 * the 1 → 2 rank ratio: median time per iteration on 1 rank / on 2 ranks, same mesh, same run;
 * the 3D full-ribbon estimate at h = 0.001 (:func:`full_ribbon_estimate`): the mesh rule of
   ``docs/scenes.md`` (size 0.14·√(h/0.01)), the P3 dof count of a structured slab
-  (:func:`p3_slab_dofs`, checked against every measured point) and the fitted power laws,
-  extrapolated from the largest measured point.
+  (:func:`p3_slab_dofs`, checked against every measured point) and the fitted laws, extrapolated
+  from the largest measured point.
 
 Commands (the exact ones of the recorded run are in ``benchmarks/results/scaling/COMMAND.txt``):
 
@@ -98,6 +103,16 @@ def child(model: str, mesh: float, outdir: str) -> None:
             return out
 
         run._lift2d = noted
+    from nemablend.solver import newton
+
+    newtons: list = []  # every Newton solver of the solve, for its per-phase timings
+    init = newton.InertiaNewton.__init__
+
+    def registered(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        newtons.append(self)
+
+    newton.InertiaNewton.__init__ = registered
     sc = scene.load("ribbon-segment", overrides(model, mesh))
     t0 = time.perf_counter()
     run.solve(sc, outdir, comm=comm)
@@ -107,8 +122,9 @@ def child(model: str, mesh: float, outdir: str) -> None:
     rows = comm.gather({"peak_mb": peak_kb / 1024, "imports_mb": base_kb / 1024,
                         "vm_hwm_mb": hwm / 1024 if hwm else None,
                         "after_start_mb": start_kb[0] / 1024 if start_kb else None}, root=0)
+    phases = [{"prefix": getattr(getattr(n, "opts", None), "prefix", ""), **n.timings} for n in newtons]
     if comm.rank == 0:
-        print("SCALING " + json.dumps({"wall_call_s": wall, "memory": rows}), flush=True)
+        print("SCALING " + json.dumps({"wall_call_s": wall, "memory": rows, "newton_phases": phases}), flush=True)
 
 
 def _vm_hwm_kb() -> float | None:
@@ -211,6 +227,18 @@ def fit_slope(x: list[float], y: list[float]) -> tuple[float, float]:
     return p, math.exp(my - p * mx)
 
 
+def fit_affine(x: list[float], y: list[float]) -> tuple[float, float]:
+    """Least-squares line y = a + b·x; returns (a, b) (memory: a fixed part and a cost per dof)."""
+    if len(x) < 2 or len(x) != len(y):
+        raise ValueError("fit_affine needs at least two (x, y) pairs of equal length")
+    mx, my = sum(x) / len(x), sum(y) / len(y)
+    sxx = sum((a - mx) ** 2 for a in x)
+    if sxx == 0.0:
+        raise ValueError("fit_affine needs at least two distinct x")
+    b = sum((a - mx) * (c - my) for a, c in zip(x, y)) / sxx
+    return my - b * mx, b
+
+
 def p3_slab_dofs(length: float, width: float, size: float, layers: int = 1) -> tuple[int, int]:
     """(displacement, multiplier) dofs of the P3 slab on its structured mesh: ⌈L/size⌉ × ⌈W/size⌉ ×
     layers boxes (``meshes``' structured ribbon) of 6 tetrahedra; (3n + 1) Lagrange nodes per
@@ -226,11 +254,12 @@ def mesh_size_3d(h: float, width: float = 1.0) -> float:
 
 
 def full_ribbon_estimate(h: float, dofs_ref: float, per_it_ref: float, mem_ref_mb: float, p_time: float,
-                         p_mem: float, imports_mb: float) -> dict:
+                         p_mem: float, imports_mb: float, affine: tuple[float, float] | None = None) -> dict:
     """Extrapolate time per iteration and peak memory to the full ribbon [0, ℓ]×[0, 1] at thickness h.
 
     dofs: :func:`p3_slab_dofs` at the default size (displacement and multiplier); time: per_it_ref·(N/dofs_ref)^p_time; memory: imports + (mem_ref − imports)·
-    (N/dofs_ref)^p_mem (the imports do not grow with the mesh).
+    (N/dofs_ref)^p_mem (the imports do not grow with the mesh); with ``affine`` = (a, b) from
+    :func:`fit_affine`, also a + b·N (a constant memory per dof).
     """
     size = mesh_size_3d(h)
     u, lam = p3_slab_dofs(ELL, WIDTH, size)
@@ -238,7 +267,8 @@ def full_ribbon_estimate(h: float, dofs_ref: float, per_it_ref: float, mem_ref_m
     ratio = n / dofs_ref
     return {"h": h, "size": size, "dofs_u": u, "dofs": n, "ratio": ratio,
             "per_it_s": per_it_ref * ratio ** p_time,
-            "peak_mb": imports_mb + (mem_ref_mb - imports_mb) * ratio ** p_mem}
+            "peak_mb": imports_mb + (mem_ref_mb - imports_mb) * ratio ** p_mem,
+            "peak_mb_affine": affine[0] + affine[1] * n if affine else None}
 
 
 def group(rows: list[dict]) -> dict:
@@ -257,10 +287,13 @@ def point_stats(rs: list[dict]) -> dict:
     peak = [max(m["peak_mb"] for m in r["memory"]) for r in rs]
     imp = [max(m["imports_mb"] for m in r["memory"]) for r in rs]
     med = median(per_it)
+    fac = [sum(ph["factor_solve"] for ph in r["newton_phases"] if not ph["prefix"].startswith("lift2d"))
+           / r["newton_iterations"] for r in rs if r.get("newton_phases")]
     return {"dofs": total_dofs(rs[0]), "its": sorted({r["newton_iterations"] for r in rs}), "n": len(rs),
             "solve": median([newton_time(r) for r in rs]), "per_it": med,
             "spread": (max(per_it) - min(per_it)) / med if len(rs) > 1 else None,
-            "asm_per_it": median(asm), "peak_mb": median(peak), "imports_mb": median(imp),
+            "asm_per_it": median(asm), "factor_per_it": median(fac) if fac else None, "peak_mb": median(peak),
+            "sum_peak_mb": median([sum(m["peak_mb"] for m in r["memory"]) for r in rs]), "imports_mb": median(imp),
             "peak_ranks": [round(m["peak_mb"]) for m in rs[0]["memory"]],
             "load": [round(r["loadavg_before"][0], 2) for r in rs],
             "cold": any((r["kernels_compiled"] or 0) > 0 for r in rs),
@@ -287,14 +320,16 @@ def report() -> None:
             if not ks:
                 continue
             out += [f"## {model.upper()}, {ranks} rank(s)", "",
-                    "| mesh | dofs | Newton its | Newton s | s / it | assembly s / it | peak MB (per rank) | imports MB "
-                    "| runs | spread | load before | JIT |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                    "| mesh | dofs | Newton its | Newton s | s / it | assembly s / it | factor + solve s / it "
+                    "| peak MB (per rank) | imports MB | runs | spread | load before | JIT |",
+                    "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
             for k in ks:
                 st = stats[k]
                 mesh = f"size {k[1]}" if model == "3d" else f"[{3 * int(k[1])}, {int(k[1])}]"
                 sp = f"{100 * st['spread']:.0f} %" if st["spread"] is not None else "-"
                 out.append(f"| {mesh} | {st['dofs']} | {'/'.join(map(str, st['its']))} | {st['solve']:.2f} | "
-                           f"{st['per_it']:.3f} | {st['asm_per_it']:.3f} | {st['peak_mb']:.0f} "
+                           f"{st['per_it']:.3f} | {st['asm_per_it']:.3f} | "
+                           f"{'-' if st['factor_per_it'] is None else format(st['factor_per_it'], '.3f')} | {st['peak_mb']:.0f} "
                            f"({', '.join(map(str, st['peak_ranks']))}) | {st['imports_mb']:.0f} | {st['n']} | {sp} | "
                            f"{', '.join(map(str, st['load']))} | {'cold' if st['cold'] else 'warm'} |")
             big = ks[-3:]
@@ -302,9 +337,22 @@ def report() -> None:
                 x = [stats[k]["dofs"] for k in big]
                 pt, _ = fit_slope(x, [stats[k]["per_it"] for k in big])
                 pm, _ = fit_slope(x, [stats[k]["peak_mb"] - stats[k]["imports_mb"] for k in big])
-                fits[(model, ranks)] = (pt, pm, big[-1])
+                aff = fit_affine(x, [stats[k]["peak_mb"] for k in big])
+                fits[(model, ranks)] = (pt, pm, big[-1], aff)
                 out += ["", f"Fitted over the {len(big)} largest points ({', '.join(str(v) for v in x)} dofs): "
-                        f"time per iteration ∝ dofs^{pt:.2f}, peak memory above the imports ∝ dofs^{pm:.2f}."]
+                        f"time per iteration ∝ dofs^{pt:.2f}, peak memory above the imports ∝ dofs^{pm:.2f}; "
+                        f"as a line, peak memory per rank = {aff[0]:.0f} MB + {1024 * aff[1]:.2f} kB × dofs."]
+            if len(ks) >= 4:  # the method checked: fit without the largest point, predict it
+                prev, last = ks[-4:-1], stats[ks[-1]]
+                x = [stats[k]["dofs"] for k in prev]
+                pt0, c0 = fit_slope(x, [stats[k]["per_it"] for k in prev])
+                pm0, cm0 = fit_slope(x, [stats[k]["peak_mb"] - stats[k]["imports_mb"] for k in prev])
+                a0, b0 = fit_affine(x, [stats[k]["peak_mb"] for k in prev])
+                n = last["dofs"]
+                out += ["", f"Check of the extrapolation: fitted over {', '.join(str(v) for v in x)} dofs only, the "
+                        f"{n}-dof point is predicted at {c0 * n ** pt0:.3g} s / it (measured {last['per_it']:.3g}), "
+                        f"peak {last['imports_mb'] + cm0 * n ** pm0:.0f} MB by the power law and {a0 + b0 * n:.0f} MB by "
+                        f"the line (measured {last['peak_mb']:.0f})."]
             if model == "3d" and stats[ks[0]]["start"]:
                 s0 = [stats[k]["start"] for k in ks]
                 out += ["", f"lift2d start (not in the times above): {s0[0]['model']} on {s0[0]['cells']} cells, "
@@ -312,21 +360,24 @@ def report() -> None:
                         f"{min(s['wall_time_solve'] for s in s0):.1f}–{max(s['wall_time_solve'] for s in s0):.1f} s."]
             out.append("")
     out += ["## 1 → 2 ranks (same mesh, same run)", "", "| model | mesh | dofs | s / it, 1 rank | s / it, 2 ranks | "
-            "ratio | Newton its 1 / 2 | peak MB 1 rank / per rank of 2 |", "|---|---|---|---|---|---|---|---|"]
+            "ratio | Newton its 1 / 2 | peak MB 1 rank / per rank of 2 / sum of 2 | load before (1 / 2 ranks) |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for (model, mesh, ranks), st in sorted(stats.items(), key=lambda kv: (kv[0][0], kv[1]["dofs"])):
         if ranks != 1 or (model, mesh, 2) not in stats:
             continue
         s2 = stats[(model, mesh, 2)]
         out.append(f"| {model} | {mesh} | {st['dofs']} | {st['per_it']:.3f} | {s2['per_it']:.3f} | "
                    f"{st['per_it'] / s2['per_it']:.2f} | {'/'.join(map(str, st['its']))} / {'/'.join(map(str, s2['its']))} | "
-                   f"{st['peak_mb']:.0f} / {s2['peak_mb']:.0f} |")
+                   f"{st['peak_mb']:.0f} / {s2['peak_mb']:.0f} / {s2['sum_peak_mb']:.0f} | "
+                   f"{', '.join(map(str, st['load']))} / {', '.join(map(str, s2['load']))} |")
     est = estimates(stats, fits)
     if est:
         out += ["", "## Extrapolation: the 3D full ribbon [0, ℓ]×[0, 1], ℓ = 10.88", "",
-                "| h | size | dofs (u + multiplier) | from | × dofs | s / it | peak MB per rank | ranks |", "|---|---|---|---|---|---|---|---|"]
+                "| h | size | dofs (u + multiplier) | from | × dofs | s / it | peak MB per rank: power law | "
+                "peak MB per rank: line | ranks |", "|---|---|---|---|---|---|---|---|---|"]
         for e in est:
             out.append(f"| {e['h']} | {e['size']:.4f} | {e['dofs']:.0f} | {e['from']} dofs | {e['ratio']:.1f} | "
-                       f"{e['per_it_s']:.1f} | {e['peak_mb']:.0f} | {e['ranks']} |")
+                       f"{e['per_it_s']:.1f} | {e['peak_mb']:.0f} | {e['peak_mb_affine']:.0f} | {e['ranks']} |")
         out += ["", "These are power-law extrapolations beyond the measured range (exponents above), not measurements."]
     check = [(k, stats[k]["dofs"]) for k in stats if k[0] == "3d"]
     dof_ok = all((g[k][0]["dofs"]["u"], g[k][0]["dofs"]["multiplier"]) == p3_slab_dofs(3.0, 1.0, k[1]) for k, _ in check)
@@ -344,10 +395,10 @@ def estimates(stats: dict, fits: dict) -> list[dict]:
     for ranks in (1, 2):
         if ("3d", ranks) not in fits:
             continue
-        pt, pm, kref = fits[("3d", ranks)]
+        pt, pm, kref, aff = fits[("3d", ranks)]
         st = stats[kref]
         for e_h in (0.01, 0.001):
-            rec = full_ribbon_estimate(e_h, st["dofs"], st["per_it"], st["peak_mb"], pt, pm, st["imports_mb"])
+            rec = full_ribbon_estimate(e_h, st["dofs"], st["per_it"], st["peak_mb"], pt, pm, st["imports_mb"], aff)
             out.append({**rec, "from": st["dofs"], "ranks": ranks})
     return out
 

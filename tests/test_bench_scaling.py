@@ -56,8 +56,9 @@ def test_mesh_rule_and_full_ribbon_estimate_by_hand():
     u, lam = 3 * (3 * 246 + 1) * (3 * 23 + 1) * 4, 6 * 246 * 23
     assert bs.p3_slab_dofs(bs.ELL, 1.0, size) == (u, lam)
     e = bs.full_ribbon_estimate(0.001, dofs_ref=10_000.0, per_it_ref=2.0, mem_ref_mb=600.0, p_time=1.2,
-                                p_mem=1.1, imports_mb=100.0)
+                                p_mem=1.1, imports_mb=100.0, affine=(150.0, 0.005))
     r = (u + lam) / 10_000.0
+    assert e["peak_mb_affine"] == pytest.approx(150.0 + 0.005 * (u + lam), rel=1e-12)
     assert e["dofs"] == u + lam
     assert e["per_it_s"] == pytest.approx(2.0 * r**1.2, rel=1e-12)
     assert e["peak_mb"] == pytest.approx(100.0 + 500.0 * r**1.1, rel=1e-12)
@@ -66,3 +67,13 @@ def test_mesh_rule_and_full_ribbon_estimate_by_hand():
 def test_median():
     assert bs.median([3.0, 1.0, 2.0]) == 2.0
     assert bs.median([4.0, 1.0, 3.0, 2.0]) == 2.5
+
+
+def test_fit_affine_by_hand():
+    # points (1, 2), (2, 3), (3, 5): mean x 2, mean y 10/3; slope = ((−1)(−4/3) + 0 + 1·(5/3))/2 = 1.5,
+    # intercept = 10/3 − 3 = 1/3
+    a, b = bs.fit_affine([1.0, 2.0, 3.0], [2.0, 3.0, 5.0])
+    assert b == pytest.approx(1.5, rel=1e-12)
+    assert a == pytest.approx(1 / 3, rel=1e-12)
+    with pytest.raises(ValueError):
+        bs.fit_affine([1.0, 1.0], [2.0, 3.0])
