@@ -418,7 +418,7 @@ def figure(stats: dict, fits: dict) -> None:
             x = [stats[k]["dofs"] for k in ks]
             lab = f"{model.upper()}, {ranks} rank{'s' if ranks > 1 else ''}"
             if (model, ranks) in fits:
-                lab += f" (slopes {fits[(model, ranks)][0]:.2f}, {fits[(model, ranks)][1]:.2f})"
+                lab += f" (slope: time {fits[(model, ranks)][0]:.2f}, memory {fits[(model, ranks)][1]:.2f})"
             ax[0].loglog(x, [stats[k]["per_it"] for k in ks], mk + ls, label=lab)
             ax[1].loglog(x, [stats[k]["peak_mb"] - stats[k]["imports_mb"] for k in ks], mk + ls, label=lab)
     ax[0].set(xlabel="dofs", ylabel="s per Newton iteration", title="time per Newton iteration")
@@ -426,7 +426,8 @@ def figure(stats: dict, fits: dict) -> None:
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
-    fig.suptitle("ribbon-segment, h = 0.01: 3D P3 slab (1 layer) and 2D P2 sheet; warm JIT cache", fontsize=9)
+    fig.suptitle("ribbon-segment, h = 0.01: 3D P3 slab (1 layer) and 2D P2 sheet; warm JIT cache; 2 shared cores "
+                 "(load 1.2-4.1): noisy, slopes over the 3 largest points", fontsize=9)
     fig.tight_layout()
     for p in (RESULTS / "scaling.png", FIGURE):
         p.parent.mkdir(parents=True, exist_ok=True)
