@@ -378,7 +378,14 @@ def report() -> None:
         for e in est:
             out.append(f"| {e['h']} | {e['size']:.4f} | {e['dofs']:.0f} | {e['from']} dofs | {e['ratio']:.1f} | "
                        f"{e['per_it_s']:.1f} | {e['peak_mb']:.0f} | {e['peak_mb_affine']:.0f} | {e['ranks']} |")
-        out += ["", "These are power-law extrapolations beyond the measured range (exponents above), not measurements."]
+        two = sorted((k for k in stats if k[0] == "3d" and k[2] == 1), key=lambda k: k[1])[:2]  # two finest sizes
+        if len(two) == 2:
+            pa, ca = fit_slope([k[1] for k in two], [stats[k]["dofs"] / 3.0 for k in two])
+            size = mesh_size_3d(0.001)
+            out += ["", f"Cross-check of the dof count: dofs per unit area of the segment at sizes {two[1][1]} and "
+                    f"{two[0][1]} ∝ size^{pa:.2f}, extrapolated to size {size:.4f} and the area ℓ: "
+                    f"{ca * size ** pa * ELL:.0f} dofs (the ceilings weigh more on the 3 × 1 segment than on the full ribbon)."]
+        out += ["", "These are extrapolations beyond the measured range (the fitted exponents above), not measurements."]
     check = [(k, stats[k]["dofs"]) for k in stats if k[0] == "3d"]
     dof_ok = all((g[k][0]["dofs"]["u"], g[k][0]["dofs"]["multiplier"]) == p3_slab_dofs(3.0, 1.0, k[1]) for k, _ in check)
     out += ["", f"P3 dof rule u = 3·(3⌈L/size⌉+1)(3⌈1/size⌉+1)·4, multiplier = 6⌈L/size⌉⌈1/size⌉ (1 layer) against every measured 3D point: "
