@@ -393,7 +393,8 @@ def report() -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "table.md").write_text("\n".join(out) + "\n")
     print("\n".join(out))
-    figure(stats, fits)
+    loads = [r["loadavg_before"][0] for v in g.values() for r in v]
+    figure(stats, fits, (min(loads), max(loads)))
 
 
 def estimates(stats: dict, fits: dict) -> list[dict]:
@@ -410,7 +411,7 @@ def estimates(stats: dict, fits: dict) -> list[dict]:
     return out
 
 
-def figure(stats: dict, fits: dict) -> None:
+def figure(stats: dict, fits: dict, load: tuple[float, float]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -434,7 +435,7 @@ def figure(stats: dict, fits: dict) -> None:
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
     fig.suptitle("ribbon-segment, h = 0.01: 3D P3 slab (1 layer) and 2D P2 sheet; warm JIT cache; 2 shared cores "
-                 "(load 1.2-4.1): noisy, slopes over the 3 largest points", fontsize=9)
+                 f"(load {load[0]:.1f}-{load[1]:.1f}): noisy, slopes over the 3 largest points", fontsize=9)
     fig.tight_layout()
     for p in (RESULTS / "scaling.png", FIGURE):
         p.parent.mkdir(parents=True, exist_ok=True)
