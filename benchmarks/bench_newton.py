@@ -197,10 +197,15 @@ def run(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = Fa
     P.destroy()
     print0(f"[bench_newton] {model:13s} {variant:10s}: {out['iterations']:4d} its "
            f"(loops {[x['iterations'] for x in loops]}, shifted {out['shifted']}, accelerated {out['accelerated']}), "
-           f"solve {out['wall_solve']:.1f} s, E = {out['energy']:.12e}, R = {out['radius']:.5f}, "
+           f"solve {out['wall_solve']:.1f} s, E = {out['energy']:.12e}, R = {_fmt(out['radius'], '.5f')}, "
            f"gap {out['end_gap']}, start scale {scale:.4f}, "
            f"negative pivots {out['negative_eigenvalues']}, stable {out['stable']}", comm=comm)
     return out
+
+
+def _fmt(x, spec: str) -> str:
+    """``x`` formatted, or "flat" for a state no sphere fits (radius None)."""
+    return "flat" if x is None else format(x, spec)
 
 
 def table(rows: list[dict]) -> str:
@@ -211,7 +216,7 @@ def table(rows: list[dict]) -> str:
         ref = next((x for x in rows if x["model"] == r["model"] and x["variant"] == "old"), r)
         lines.append(f"| {r['model']} | {r['variant']} | {r['iterations']} | {[x['iterations'] for x in r['loops']]} | "
                      f"{r['shifted']} / {r['unshifted']} | {r['accelerated']} | {r['wall_solve']:.1f} | "
-                     f"{r['energy']:.12e} | {r['energy'] - ref['energy']:+.1e} | {r['radius']:.5f} | "
+                     f"{r['energy']:.12e} | {r['energy'] - ref['energy']:+.1e} | {_fmt(r['radius'], '.5f')} | "
                      f"{r['negative_eigenvalues']} | {r['iterations'] / ref['iterations']:.3f} | "
                      f"{r['wall_solve'] / ref['wall_solve']:.3f} |")
     return "\n".join(lines)

@@ -995,9 +995,12 @@ def shape_diagnostics(P: Sheet2D, reference=None) -> dict:
     out: dict = {}
     if P.comm.rank == 0:
         # vertices shared by ranks appear once per owner: P1 dofs are owned once, so no duplicates
-        fit = diagnostics.fit_sphere(def_xyz)
-        out["midsurface"] = {"sphere_radius": fit["radius"], "sphere_center": fit["center"],
-                             "sphere_rms": fit["rms"], "sphere_max_dev": fit["max_dev"]}
+        try:
+            fit = diagnostics.fit_sphere(def_xyz)
+            out["midsurface"] = {"sphere_radius": fit["radius"], "sphere_center": fit["center"],
+                                 "sphere_rms": fit["rms"], "sphere_max_dev": fit["max_dev"]}
+        except ValueError as err:  # a flat sheet is a result, not a failure: no sphere fits it
+            out["midsurface"] = {"sphere_radius": None, "flat": True, "note": str(err)}
         xs = ref_xy[:, 0]
         try:
             out["midsurface"]["end_gap"] = diagnostics.end_gap(ref_xy, def_xyz, float(xs.min()), float(xs.max()))

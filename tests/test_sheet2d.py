@@ -311,3 +311,25 @@ def test_flat_branch_on_the_flat_subspace_matches_the_full_space_path(model):
         assert abs(st["energy"] - E_serial) < 1e-9 * E_serial, (h, st["energy"], E_serial)
     fb.destroy()
     ref.destroy()
+
+
+@pytest.mark.mpi
+def test_shape_diagnostics_of_a_flat_sheet_report_flat_and_of_the_zone_its_radius():
+    """``shape_diagnostics`` (used by the ribbon benchmarks) on the flat reference: no sphere fits, so the
+    radius is None and the state is reported flat instead of raising (the paper's model ends flat on the
+    40 × 4 ribbon at h = 0.04). On the interpolated closed-form zone the fit is the zone's radius R."""
+    from nemablend.solver.newton import NewtonOptions
+    from nemablend.solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_support, shape_diagnostics
+
+    ref, msh = _ribbon_mesh(8, 2)
+    opts = Sheet2DOptions(model="blended-free", h=0.05, curvature="lifted", prefix="shape_flat_",
+                          newton=NewtonOptions(verbose=False))
+    P = Sheet2D(msh, opts, support=ribbon_support(ref.ell))
+    P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]))
+    mid = shape_diagnostics(P)["midsurface"]
+    assert mid["sphere_radius"] is None and mid["flat"] is True
+    zone = SphereRibbon(0.5, 1.0)
+    P.y.interpolate(lambda x: zone.shape(x[0], x[1]).T)
+    R = shape_diagnostics(P)["midsurface"]["sphere_radius"]
+    assert abs(R / zone.R - 1) < 1e-10, (R, zone.R)  # the P2 nodes lie on the sphere; the vertices are nodes
+    P.destroy()
