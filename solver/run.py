@@ -796,7 +796,8 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
     t_newton = P.timings.get("compile", 0.0)  # the Newton's forms are built (and compiled) on first use
     timer.phases["setup"] = timer.phases.get("setup", 0.0) + t_newton
     timer.phases["solve"] = wall - t_newton
-    timer.phases["assemble"] = P.newton.timings.get("assemble", 0.0)
+    for k in ("assemble", "factor_solve", "line_search"):  # parts of "solve": the Newton's own clocks
+        timer.phases[k] = P.newton.timings.get(k, 0.0)
     ribbon = _ribbon(sc) if sc.output.reference else None
     files: dict = {}
     with timer("output"):
@@ -987,7 +988,8 @@ def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
     t0 = time.perf_counter()
     rec = _solve_slab(sc, prob, outdir, comm)
     timer.phases["solve"] = time.perf_counter() - t0
-    timer.phases["assemble"] = prob.newton.timings.get("assemble", 0.0)
+    for k in ("assemble", "factor_solve", "line_search"):  # parts of "solve": the Newton's own clocks
+        timer.phases[k] = prob.newton.timings.get(k, 0.0)
     files: dict = {}
     extra: dict = {"al_outer_iterations": prob.al_iterations}
     if "start_sheet2d" in rec:
