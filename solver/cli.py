@@ -52,6 +52,12 @@ def doctor(argv: list[str] | None = None) -> int:
         lines.append(f"MUMPS       {'yes' if has_mumps else 'NO'}")
         if not has_mumps:
             problems.append("PETSc was built without MUMPS (needed for the inertia-controlled Newton)")
+        from nemablend.solver.environment import loaded_blas
+
+        blas = loaded_blas()
+        lines.append(f"BLAS        {blas or 'unknown'}" + (" (the reference BLAS: factorisations run several times "
+                                                         "slower; make setup installs OpenBLAS)" if blas and
+                                                         "openblas" not in blas else ""))
     if "mpi4py" in mods:
         from mpi4py import MPI
 

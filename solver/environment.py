@@ -109,3 +109,18 @@ def check_checkout(code: dict[str, Path] | Path | None = None, *, cwd: str | os.
         return (f"{what} ({place}) belongs to the checkout {other}, but the nemablend code running is that of "
                 f"{root} (the checkout was copied or moved after its set-up); run `make setup` in {other}")
     return None
+
+
+def loaded_blas() -> str | None:
+    """The BLAS library this process has loaded (its path from ``/proc/self/maps``), or None if unknown.
+
+    Debian resolves ``libblas.so.3`` through its alternatives: the reference BLAS (package libblas3) or
+    OpenBLAS (libopenblas0-serial, which ``make setup`` installs); MUMPS's dense kernels run several
+    times faster with the latter (docs/performance.md).
+    """
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = {ln.split()[-1] for ln in fh if "blas" in ln.rsplit("/", 1)[-1]}
+    except OSError:
+        return None
+    return ", ".join(sorted(os.path.realpath(p) for p in paths)) or None

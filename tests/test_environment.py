@@ -112,3 +112,19 @@ def test_copied_checkout_doctor_then_setup(tmp_path: Path):
     again = subprocess.run(["bash", "scripts/setup"], cwd=copy, env={**env, "VENV": str(venv_rel)},
                            capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and again.stdout == ""  # idempotent: nothing re-made
+
+
+def test_loaded_blas_names_the_library_the_process_maps():
+    """``loaded_blas`` reads /proc/self/maps: after PETSc is imported a BLAS is mapped, and putting Debian's
+    reference-BLAS folder first on LD_LIBRARY_PATH maps that one instead (the switch bench_blas.py uses)."""
+    import os
+
+    code = "import petsc4py.PETSc; from nemablend.solver.environment import loaded_blas; print(loaded_blas())"
+    default = subprocess.run([sys.executable, "-c", code], env=clean_env(), capture_output=True, text=True, check=True)
+    assert "blas" in default.stdout, default.stdout
+    ref_dir = "/usr/lib/x86_64-linux-gnu/blas"
+    if not os.path.isdir(ref_dir):
+        pytest.skip("no reference BLAS folder on this machine")
+    env = {**clean_env(), "LD_LIBRARY_PATH": ref_dir + ":/usr/lib/x86_64-linux-gnu/lapack"}
+    ref = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert ref.stdout.strip().startswith(ref_dir) and "openblas" not in ref.stdout, ref.stdout
