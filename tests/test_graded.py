@@ -179,3 +179,24 @@ def test_graded_strip_demo(tmp_path):
         E[nprocs] = {p["model"]: p["E"] for p in res["points"]}
     for m, e in E[1].items():
         assert E[2][m] == pytest.approx(e, rel=1e-8), m
+
+
+def test_held_strip_3d_has_the_relaxed_grad_J_energy(tmp_path):
+    """The frustrated scene (``graded-strip-held``: the along-gradient strip with its ends held, flat and in
+    tension, C ≠ C_free) at h = 0.1 on the study's coarse meshes: the 3D slab's O(h³) coefficient c₃ (F₁
+    from the 2D relaxed point's stretching part, h F₁ + O(h⁵)) must be the relaxed model's stress term —
+    nearer to it than to 0 (no ∇J term) or to the fibre-normal model's, by a margin. The full study
+    (docs/validation.md, "A frustrated scene") gives 3D 0.1406, relaxed 0.1407, fibre-normal 0.2969 on
+    these meshes; the independent references are the three models' own c₃, each computed here."""
+    from nemablend.solver import hstudy, scene
+
+    cfg = hstudy.SceneStudy(hs=(0.1,), levels=(1.0,), continuation_step=0.5,
+                            models=("3d", "2d-blended-free", "2d-blended-free-relaxed"))
+    res = hstudy.run_study(tmp_path, scene.load("graded-strip-held"), cfg)
+    c3 = {p["model"]: p["c3"] for p in res["points"]}
+    assert all(p["converged"] and p["stable"] and p["flat"] for p in res["points"]), res["points"]
+    assert 0.1 < c3["2d-blended-free-relaxed"] < 0.6 * c3["2d-blended-free"], c3  # the two 2D models differ
+    assert abs(c3["3d"] - c3["2d-blended-free-relaxed"]) < 0.1 * c3["2d-blended-free-relaxed"], c3
+    assert abs(c3["3d"]) > 0.5 * c3["2d-blended-free-relaxed"]  # not the model without a ∇J term (c₃ = 0)
+    gap = {g["model"]: g["gap_over_h3"] for g in res["gaps"]}
+    assert abs(gap[hstudy.NO_GRADJ] - c3["3d"]) < 1e-12
