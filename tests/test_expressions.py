@@ -92,7 +92,9 @@ def test_ufl_interpolation_on_a_mesh():
     u = dolfinx.fem.Function(V)
     f = parse_field("where(x < 0.5, 1.0, 0.5) + smoothstep(0, 1, y)*exp(-r) + 0.1*theta", name="act")
     compat.interpolate(u, f.ufl(ufl.SpatialCoordinate(msh)))
-    xy = V.tabulate_dof_coordinates()
+    # the dof coordinates come through the geometry map, whose round-off (±1e-17 with an optimised BLAS)
+    # moves the origin off it, where theta = atan2(y, x) jumps: snap to the grid points the mesh is made of
+    xy = np.where(np.abs(V.tabulate_dof_coordinates()) < 1e-14, 0.0, V.tabulate_dof_coordinates())
     # exact at every dof: an x = 0.5 dof is on the false side of x < 0.5 in both evaluations
     assert np.allclose(u.x.array, f.numpy(xy[:, 0], xy[:, 1]), rtol=1e-12, atol=1e-13)
 
