@@ -23,8 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_blas import environment  # the same BLAS switch as the BLAS benchmark (this folder is on sys.path)
+
 ROOT = Path(__file__).resolve().parents[1]
-REFERENCE_DIRS = ("/usr/lib/x86_64-linux-gnu/blas", "/usr/lib/x86_64-linux-gnu/lapack")
 MPIRUN = ["mpirun", "-n", "2", "--allow-run-as-root", "--oversubscribe"]
 
 
@@ -44,10 +45,9 @@ def checkout(commit: str, where: Path) -> Path:
 
 
 def run_demo(tree: Path, home: Path, out: Path, reference_blas: bool) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("NEMABLEND_CACHE", "XDG_CACHE"))}
-    env.update({"HOME": str(home), "OPENBLAS_NUM_THREADS": "1"})
-    if reference_blas:
-        env["LD_LIBRARY_PATH"] = ":".join(REFERENCE_DIRS)
+    env = {k: v for k, v in environment("reference" if reference_blas else "openblas").items()
+           if not k.startswith(("NEMABLEND_CACHE", "XDG_CACHE"))}
+    env["HOME"] = str(home)  # a fresh home: an empty JIT cache (cold), then the same one again (warm)
     cmd = MPIRUN + [str(venv_python(tree)), "demos/sphere_ribbon_2d.py", "--out", str(out)]
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
