@@ -437,9 +437,11 @@ def figure(stats: dict, fits: dict, load: tuple[float, float]) -> None:
     fig.suptitle("ribbon-segment, h = 0.01: 3D P3 slab (1 layer) and 2D P2 sheet; warm JIT cache; 2 shared cores "
                  f"(load {load[0]:.1f}-{load[1]:.1f}): noisy, slopes over the 3 largest points", fontsize=9)
     fig.tight_layout()
-    for p in (RESULTS / "scaling.png", FIGURE):
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(p, dpi=120)
+    from nemablend.solver.output import atomic_path, save_figure
+
+    with atomic_path(FIGURE) as tmp:  # the same figure twice: the results folder's copy and the docs'
+        fig.savefig(tmp, dpi=120)
+    save_figure(fig, RESULTS / "scaling.png", dpi=120)
 
 
 def main() -> None:

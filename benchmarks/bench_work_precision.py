@@ -218,6 +218,8 @@ def report() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from nemablend.solver.output import save_figure
+
     recs = load(RESULTS / "points.jsonl")
     study_path = ROOT / "benchmarks" / "results" / "slab3d" / "mesh.jsonl"
     study = [json.loads(x) for x in study_path.read_text().splitlines() if x.strip()] if study_path.exists() else []
@@ -315,8 +317,7 @@ def report() -> None:
                      f"({rl}, {'n' if suite == '2d' else 'size'} = {rm}): discretisation error only, not the distance "
                      f"to the h → 0 closed form; x: not certified", fontsize=9)
         fig.tight_layout(rect=(0, 0.06, 1, 0.93))
-        fig.savefig(FIGURES / f"work_precision_{suite}.png", dpi=110)
-        plt.close(fig)
+        save_figure(fig, FIGURES / f"work_precision_{suite}.png", dpi=110)
         print(f"written {FIGURES / f'work_precision_{suite}.png'}")
     (RESULTS / "table.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -36,7 +36,7 @@ from pathlib import Path
 from nemablend.forms.defects import DefectCone
 from nemablend.solver import scene
 from nemablend.solver.mpiutils import print0
-from nemablend.solver.output import atomic_path, atomic_write_text
+from nemablend.solver.output import atomic_write_text, save_figure
 from nemablend.solver.run import solve
 
 S0 = 0.5
@@ -98,9 +98,7 @@ def plot(rows: list[dict], path: Path, model: str = "2d-blended-free") -> None:
     ax2.set_ylim(bottom=0)
     fig.suptitle(f"anticone (radial +1 defect), s0 = {S0}: 2-fold e-cones, {model}", fontsize=9)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv=None) -> int:

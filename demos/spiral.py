@@ -39,7 +39,7 @@ from nemablend.forms.defects import DefectCone, alpha_flat_deg
 from nemablend.forms.energies import min_stretching_density
 from nemablend.solver import scene
 from nemablend.solver.mpiutils import print0
-from nemablend.solver.output import atomic_path, atomic_write_text
+from nemablend.solver.output import atomic_write_text, save_figure
 from nemablend.solver.run import solve
 
 S0, S = 0.5, 0.0  # the defaults of --s0 / --s (and of the scene)
@@ -125,9 +125,7 @@ def plot(rows: list[dict], flat: float, path: Path, h: float, s0: float = S0, s:
     ax2.legend(fontsize=7, loc="upper right")
     fig.suptitle(f"spiral +1 defect, s0 = {s0} → s = {s}, h = {h}: computed (markers) vs metric prediction", fontsize=9)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv=None) -> int:

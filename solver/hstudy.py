@@ -354,10 +354,9 @@ def _figure(path: Path, base: Scene, cfg: SceneStudy, res: dict) -> None:
     ax.set_title(f"{base.name}: O(h³) coefficient of the energy")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
+    from nemablend.solver.output import save_figure
+
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
 
 
 # ---------------------------------------------------------------------------- command line

@@ -81,6 +81,18 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise
 
 
+def save_figure(fig, path: str | Path, **savefig_kw) -> Path:
+    """Write a matplotlib figure atomically (:func:`atomic_path`) and close it, also on failure."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, **savefig_kw)
+    finally:
+        plt.close(fig)
+    return Path(path)
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temporary file, fsync, rename). Rank-local."""
     path = Path(path)
@@ -379,11 +391,7 @@ def _plot_midsurface(path: Path, ref_xy: np.ndarray, def_xyz: np.ndarray, values
     ax.set_ylabel("Y")
     ax.set_zlabel("Z")
     ax.set_title(title)
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, dpi=120, bbox_inches="tight")
 
 
 #: the files of a last good state: ParaView's view, the raw state (what a resume reads), the record

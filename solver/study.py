@@ -125,11 +125,9 @@ def loglog_plot(path: str | Path, series: dict[str, tuple[Sequence[float], Seque
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    from nemablend.solver.output import atomic_path
+    from nemablend.solver.output import save_figure
 
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    save_figure(fig, path, dpi=120, bbox_inches="tight")
     return slopes
 
 

@@ -49,7 +49,7 @@ from mpi4py import MPI
 from nemablend.forms import SphereRibbon
 from nemablend.forms.energies import (AREA_PRESERVING, FREE_THICKNESS, kl_profile, min_stretching_density, rho)
 from nemablend.solver.mpiutils import print0
-from nemablend.solver.output import atomic_path, atomic_write_text
+from nemablend.solver.output import atomic_write_text, save_figure
 from nemablend.solver.study import PointStore, loglog_plot, markdown_table, read_midsurface, run_points, surface_distance
 
 MODELS_2D = ("2d-blended", "2d-blended-free", "2d-stretch")
@@ -923,9 +923,7 @@ def _profile_figure(path: Path, rows_p: list, store: PointStore, hs: Sequence[fl
     ax.set_ylabel("(φ − x₃)/h")
     ax.set_title("(c) φ(x₃) at (L/2, 1/2): 3D vs eq. phi_powers with J")
     ax.legend(fontsize=7)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    save_figure(fig, path, dpi=120, bbox_inches="tight")
 
 
 def _refinement(store: PointStore, cfg: StudyConfig, h: float, rows_e: list | None = None,
