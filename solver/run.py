@@ -238,7 +238,8 @@ def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=
                           s=sc.s if sc.uniform_activation else sc.s0, degree=q.degree or 2,
                           curvature=q.curvature, quadrature_degree=q.quadrature, al_kappa=v.al_kappa, prefix=prefix,
                           inexact_rtol=v.inexact_rtol, al_penalty=v.al_penalty, al_intra_kappa=v.al_intra_kappa,
-                          newton=NewtonOptions(max_it=v.max_it, verbose=v.verbose), **kw)
+                          newton=NewtonOptions(max_it=v.max_it, verbose=v.verbose,
+                                               **({"atol": v.atol} if v.atol is not None else {})), **kw)
     if sc.domain.kind == "ribbon" and sc.domain.mesh == "structured" and sc.support.kind == "free":
         support = ribbon_support(domain_length(sc))
     else:
@@ -1002,7 +1003,7 @@ def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
         samples, ends = None, None
         if sc.domain.kind == "ribbon":
             L = domain_length(sc)
-            samples = np.array([[L / 2, y] for y in (0.1, 0.5, 0.9)])
+            samples = np.array([[L / 2, y] for y in sc.output.profiles_y]) if sc.output.profiles_y else None
             ends = (0.0, L)
         d, ref_xy, def_xyz = prob.diagnostics(samples=samples)
         shape = _shape(sc, ref_xy, def_xyz, comm)

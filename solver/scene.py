@@ -89,6 +89,7 @@ class Discretisation:
 @dataclasses.dataclass
 class Solver:
     max_it: int = 2000  #: Newton iterations per solve
+    atol: float | None = None  #: 2D: the Newton's absolute residual tolerance (None: its default, 1e-10)
     al_kappa: float = 10.0  #: 2D: first AL penalty (relative to the membrane stiffness)
     al_tol: float | None = None  #: constraint tolerance (None: 1e-9 in 2D, 1e-10 in 3D)
     al_kappa_max: float | None = None  #: 2D: the largest adaptive AL penalty (None: 1000)
@@ -125,6 +126,7 @@ class Output:
     png: bool = True  #: write the PNG figure
     color: str = "K"  #: the field colouring the PNG (2D: K, H, phi, f_bending, ...; 3D: thickness stretch)
     reference: bool = True  #: compare with the scene's closed-form reference when it has one
+    profiles_y: list = dataclasses.field(default_factory=lambda: [0.1, 0.5, 0.9])  #: 3D ribbon: y of the through-thickness profiles at x = L/2
 
 
 @dataclasses.dataclass
@@ -189,7 +191,7 @@ class Scene:
 
 #: (section, key, default) of the keys added after the first studies were computed: the default is
 #: what every solve did before the key existed
-LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None))
+LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None), ("solver", "atol", None))
 #: (section, default) of the sections added later, dropped from the hash at their defaults
 LATER_SECTIONS = (("support", {"kind": "free"}),)
 
@@ -394,6 +396,9 @@ def validate(sc: Scene) -> Scene:
     q.size2d = _number("discretisation.size2d", q.size2d, positive=True, optional=True)
     v = sc.solver
     v.max_it = _integer("solver.max_it", v.max_it, minimum=1)
+    v.atol = _number("solver.atol", v.atol, positive=True, optional=True)
+    if v.atol is not None and sc.is3d:
+        _fail("solver.atol", v.atol, "is a key of the 2D models (the 3D Newton's tolerance is scaled by h|S|)")
     v.al_kappa = _number("solver.al_kappa", v.al_kappa, positive=True)
     v.al_tol = _number("solver.al_tol", v.al_tol, positive=True, optional=True)
     v.al_kappa_max = _number("solver.al_kappa_max", v.al_kappa_max, positive=True, optional=True)
@@ -436,6 +441,9 @@ def validate(sc: Scene) -> Scene:
     _bool("output.png", o.png)
     _string("output.color", o.color)
     _bool("output.reference", o.reference)
+    if not (isinstance(o.profiles_y, list) and len(o.profiles_y) <= 16):
+        _fail("output.profiles_y", o.profiles_y, "must be a list of at most 16 numbers in [0, width]")
+    o.profiles_y = [_number("output.profiles_y", y, minimum=0.0, maximum=d.width) for y in o.profiles_y]
     if sc.model == "3d-area":
         if q.layers % 2:
             _fail("discretisation.layers", q.layers, "model 3d-area constrains the mid-surface, a plane of element "

@@ -785,7 +785,8 @@ class SlabProblem:
         return pts, np.column_stack([pts, np.zeros(len(pts))]) + U
 
     def thickness_profiles(self, samples: np.ndarray, nz: int = 9) -> list[dict]:
-        """φ(x₃) = (f(x, x₃) − f(x, 0))·ν at sample points of S, ν the mid-surface normal there."""
+        """φ(x₃) = (f(x, x₃) − f(x, 0))·ν at sample points of S, ν the mid-surface normal there, and the
+        mid-surface's area stretch J = |∂₁f × ∂₂f| there (central differences of f on ζ = 0)."""
         h = float(self.h.value)
         zs = np.linspace(-1, 1, nz)
         out = []
@@ -796,6 +797,7 @@ class SlabProblem:
             dx = np.array([[x + ext, y, 0], [x - ext, y, 0], [x, y + ext, 0], [x, y - ext, 0]])
             fd = dx * np.array([1, 1, 0]) + self.eval(self.u, dx)
             nu = np.cross(fd[0] - fd[1], fd[2] - fd[3])
+            J = float(np.linalg.norm(nu)) / (2 * ext) ** 2
             nu /= np.linalg.norm(nu)
             f0 = f[nz // 2]
             phi = (f - f0) @ nu
@@ -804,7 +806,7 @@ class SlabProblem:
             out.append({"x": float(x), "y": float(y), "x3": (zs * h).tolist(), "phi": phi.tolist(),
                         "thickness_stretch": float((phi[-1] - phi[0]) / (2 * h)),
                         "phi_prime0": float(coef[2]), "phi_quadratic": float(coef[1]),
-                        "max_tangential_offset": float(tang.max())})
+                        "max_tangential_offset": float(tang.max()), "J": J})
         return out
 
     def field_J_range(self) -> dict:

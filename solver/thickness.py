@@ -3,7 +3,7 @@
 For the sphere ribbon (s₀ = 1/2, s = 1) and a list of half-thicknesses h, every *point* — a model
 at one h — is solved on the same reference domain S and with the same director:
 
-* ``3d``: the neo-classical slab S×[−h, h], det F = 1 exactly (``solver.slab3d``), sphere start;
+* ``3d``: the neo-classical slab S×[−h, h], det F = 1 exactly (``solver.slab3d``), lift2d start;
 * ``2d-blended``: the paper's area-preserving blended model (det C = 1, ``solver.sheet2d``);
 * ``2d-blended-free``: the free-thickness blended model (J = √det C free);
 * ``2d-stretch``: the paper's stretching energy h f₁ alone (det C = 1, no bending).
@@ -14,7 +14,8 @@ free ends x = 0, L relax over a length ~√(hR), the flat state is stiffer (a la
 thickness window), the end gap is no ring closure — applies to 3D and 2D alike, since both are
 solved on the same segment. :func:`segment_check` quantifies it against the full ribbon.
 
-Each finished point is a folder ``<out>/points/<key>/`` (summary.json and midsurface.csv,
+Each point is a scene (:func:`point_scene`) solved by the one scene path, ``solver.run.solve``; each
+finished point is a folder ``<out>/points/<key>/`` (summary.json and midsurface.csv,
 ``docs/outputs.md``); a rerun skips it (``solver.study.PointStore``). h is a
 ``fem.Constant`` in every form of both solvers, so the FFCx cache is hit for every thickness and
 mesh (the compiled kernels do not depend on either); the flat-state bisection reuses one problem
@@ -50,6 +51,7 @@ from nemablend.forms import SphereRibbon
 from nemablend.forms.energies import (AREA_PRESERVING, FREE_THICKNESS, kl_profile, min_stretching_density, rho)
 from nemablend.solver.mpiutils import print0
 from nemablend.solver.output import atomic_write_text, save_figure
+from nemablend.solver.scene import Scene
 from nemablend.solver.study import PointStore, loglog_plot, markdown_table, read_midsurface, run_points, surface_distance
 
 MODELS_2D = ("2d-blended", "2d-blended-free", "2d-stretch")
@@ -213,177 +215,74 @@ def point_key(model: str, h: float, tag: str = "") -> str:
 
 
 # ====================================================================== point solvers
-def _area_stretch_at(prob, xy: np.ndarray, eps: float = 1e-4) -> np.ndarray:
-    """J = |∂ₓf × ∂ᵧf| on the 3D mid-surface at reference points (central differences of f)."""
-    out = []
-    for x, y in np.atleast_2d(xy):
-        P = np.array([[x + eps, y, 0], [x - eps, y, 0], [x, y + eps, 0], [x, y - eps, 0]])
-        f = P * np.array([1, 1, 0]) + prob.eval(prob.u, P)
-        out.append(float(np.linalg.norm(np.cross((f[0] - f[1]) / (2 * eps), (f[2] - f[3]) / (2 * eps)))))
-    return np.array(out)
+def point_scene(cfg: StudyConfig, model: str, h: float, length: float | None = None, *, size: float | None = None,
+                layers: int | None = None, nx: int | None = None, ny: int | None = None,
+                kappa: float | None = None) -> Scene:
+    """The scene of one point of the ribbon study: the segment [0, L]×[0, 1] of the sphere ribbon at h,
+    solved by the one scene path (:func:`solver.run.solve`) with the study's discretisation set explicitly.
+
+    3D: P``degree3d`` with quadrature ``quadrature3d``, in-plane ``size``, ``layers``, κ, the AL tolerance
+    ``al_tol3d``, the start ``start3d`` (``lift2d``: the 2D free-thickness model at the study's 2D size
+    for h, lifted), the seeded perturbation 1e-2 (seed 1), through-thickness profiles at ``samples_y``.
+    2D: P2 on ``nx`` × ``ny`` cells, the model's sphere zone with the seeded perturbation 1e-3 (seed
+    2026), at most 400 Newton iterations; the stretching-only model (degenerate: every isometric
+    immersion of C0 is a minimiser, so the Newton converges linearly along the valley) stops at a
+    residual of 1e-3 h and its constraint at 1e-4 (measured at h = 0.03: its energy is then the exact
+    minimum h f1min |S| to 2e-7 relative). No fields or PNG; the closed-form comparisons are on.
+    """
+    from nemablend.solver.scene import Continuation, Discretisation, Domain, Output, Solver, Start, validate
+
+    L = cfg.L if length is None else float(length)
+    if model == "3d":
+        sc = Scene(name="sphere_ribbon_segment", model="3d", h=h, s0=cfg.s0, s=cfg.s,
+                   domain=Domain(kind="ribbon", length=L, size=size),
+                   discretisation=Discretisation(degree=cfg.degree3d, quadrature=cfg.quadrature3d,
+                                                 layers=cfg.layers if layers is None else layers,
+                                                 kappa=cfg.kappa if kappa is None else kappa,
+                                                 size2d=cfg.size2d(h) if cfg.start3d == "lift2d" else None),
+                   solver=Solver(al_tol=cfg.al_tol3d, verbose=False),
+                   start=Start(kind=cfg.start3d, perturbation=1e-2, seed=1),
+                   output=Output(fields=False, png=False, profiles_y=[float(y) for y in cfg.samples_y]))
+    else:
+        stretch = model.startswith("2d-stretch")
+        sc = Scene(name="sphere_ribbon_segment", model=model, h=h, s0=cfg.s0, s=cfg.s,
+                   domain=Domain(kind="ribbon", length=L, cells=[nx, ny]),
+                   discretisation=Discretisation(degree=2),
+                   solver=Solver(max_it=200 if stretch else 400, atol=1e-3 * h if stretch else None,
+                                 al_tol=1e-4 if stretch else 1e-9, verbose=False),
+                   start=Start(kind="sphere", perturbation=1e-3, seed=2026),
+                   continuation=Continuation(), output=Output(fields=False, png=False))
+    return validate(sc)
+
+
+def _solve_point(folder: Path, sc: Scene, comm) -> dict:
+    """Solve a point's scene into its folder; its summary gains the study's per-area energies."""
+    from nemablend.solver import run
+    from nemablend.solver.output import write_summary
+
+    print0(f"[thickness] {sc.model} h = {sc.h:g}: L = {run.domain_length(sc):.4g}", comm=comm)
+    summary = dict(run.solve(sc, folder, comm=comm, existing="clean").summary)
+    area = run.domain_length(sc) * sc.domain.width
+    en = dict(summary["energy"])
+    en["per_area"] = en["total"] / area
+    if sc.is3d:
+        f1min = float(min_stretching_density(sc.s0, float(sc.s), FREE_THICKNESS))
+        en.update(stretching_minimum=sc.h * f1min * area, excess_over_stretching_minimum=en["total"] - sc.h * f1min * area)
+    summary["energy"] = en
+    write_summary(folder, summary, comm=comm)
+    return summary
 
 
 def solve_3d_point(folder: Path, h: float, size: float, layers: int, cfg: StudyConfig,
                    length: float | None = None, comm=MPI.COMM_WORLD) -> dict:
-    """Solve the 3D slab on the segment at half-thickness h (``cfg.start3d``); write the point folder.
-
-    The discretisation (degree, quadrature, κ, AL tolerance) is the config's, set explicitly in
-    ``SlabOptions`` (:meth:`StudyConfig.slab_options`) and recorded in the summary's scene. The
-    lift2d start solves the 2D free-thickness model at the study's 2D size for h (a separate solve
-    from the study's own 2D point: Sheet2D's default curvature, COMM-wide) and lifts it.
-    """
-    from nemablend.solver.output import write_midsurface_csv, write_summary
-    from nemablend.solver.slab3d import ribbon_problem
-    from nemablend.solver.lift import solve_ribbon
-
-    L = cfg.L if length is None else length
-    t0 = time.perf_counter()
-    opts = cfg.slab_options(h, _prefix("s"))
-    prob = ribbon_problem(L, size, layers, opts, comm=comm)
-    size2d = cfg.size2d(h)
-    print0(f"[thickness] 3d h = {h:g}: L = {L:.4g}, P{opts.degree} q{opts.quadrature}, size {size:.4g}, "
-           f"{layers} layer(s), start {cfg.start3d}, dofs {prob.dofs()}", comm=comm)
-    try:
-        run = solve_ribbon(prob, cfg.start3d, lift2d_size=size2d if cfg.start3d == "lift2d" else None)
-        converged = True
-    except Exception as err:  # noqa: BLE001 - a failed point is recorded, not fatal to the study
-        print0(f"[thickness] 3d h = {h:g} FAILED: {err}", comm=comm)
-        run, converged = {"error": str(err)}, False
-    samples = np.array([[L / 2, y] for y in cfg.samples_y])
-    diag, ref, deff = prob.diagnostics(samples=samples, ribbon_ends=(0.0, L))
-    J = _area_stretch_at(prob, samples)
-    for prof, Jk in zip(diag["thickness_profiles"], J):
-        prof["J"] = float(Jk)
-    write_midsurface_csv(folder, ref, deff, comm=comm, gathered=True)
-    area = L * 1.0
-    E = diag["energy"]["total"]
-    f1min = float(min_stretching_density(cfg.s0, cfg.s, FREE_THICKNESS))
-    phases = dict(prob.timer.phases)
-    phases["solve"] = run.get("wall_time_solve")
-    phases["assemble"] = prob.newton.timings.get("assemble")
-    phases["total"] = time.perf_counter() - t0
-    summary = {
-        "scene": {"name": "sphere_ribbon_segment", "length": L, "width": 1.0, "size": size, "layers": layers,
-                  "start": cfg.start3d, "lift2d_size": size2d if cfg.start3d == "lift2d" else None,
-                  "degree": opts.degree, "quadrature": opts.quadrature, "incompressibility": opts.incompressibility,
-                  "constraint": "centroid" if opts.degree == 2 else "cell mean + pointwise penalty",
-                  "kappa": opts.kappa, "al_tol": opts.al_tol, "size_rule": {"factor": cfg.size_factor,
-                  "max": cfg.size_max, "min": cfg.size_min, "fixed": cfg.size_fixed}, "director": "ribbon"},
-        "model": "3d", "h": h, "s0": cfg.s0, "s": cfg.s, "dofs": diag["dofs"], "wall_time_s": phases,
-        "continuation_steps": run.get("continuation_steps"), "newton_iterations": run.get("newton_iterations"),
-        "al_outer_iterations": run.get("al_outer_iterations"),
-        "converged": converged, "stable": run.get("stable"), "negative_eigenvalues": run.get("negative_eigenvalues"),
-        "energy": {"total": E, "per_area": E / area, "per_2h_area": E / (2 * h * area),
-                   "stretching_minimum": h * f1min * area, "excess_over_stretching_minimum": E - h * f1min * area},
-        "constraint_residual": {"max": diag["constraint_residual"]["centroid_max"], "L2": diag["constraint_residual"]["L2"]},
-        "det_F": diag["det_F"], "midsurface": diag["midsurface"], "thickness_profiles": diag["thickness_profiles"],
-        "support_reaction_max": diag["support_reaction_max"], "error": run.get("error"),
-        "start_record": {"sheet2d": run.get("sheet2d"), "lift": run.get("lift"),
-                         "wall_time_3d_solve": run.get("wall_time_3d_solve")},
-        "files": {"midsurface": "midsurface.csv"},
-    }
-    write_summary(folder, summary, comm=comm)
-    prob.destroy()
-    return summary
-
-
-def _shape_2d(P, reference) -> dict:
-    """Mid-surface vertices of a 2D solution on rank 0 (bcast of the scalars), sphere fit (a flat
-    sheet has none: radius inf, like the 3D diagnostics), shape error against ``reference``."""
-    from nemablend.solver import diagnostics, output
-
-    ref_xy, def_xyz = output.vertex_values(P.y)
-    ref_xy = output.gather_rows(ref_xy, P.comm)
-    def_xyz = output.gather_rows(def_xyz, P.comm)
-    out: dict = {}
-    if P.comm.rank == 0:
-        try:
-            fit = diagnostics.fit_sphere(def_xyz)
-            out["midsurface"] = {"sphere_radius": fit["radius"], "sphere_center": fit["center"],
-                                 "sphere_rms": fit["rms"], "sphere_max_dev": fit["max_dev"]}
-        except ValueError:
-            out["midsurface"] = {"sphere_radius": float("inf"), "sphere_center": None, "sphere_rms": None,
-                                 "sphere_max_dev": None, "flat": True}
-        xs = ref_xy[:, 0]
-        out["midsurface"]["end_gap"] = diagnostics.end_gap(ref_xy, def_xyz, float(xs.min()), float(xs.max()))
-        exact = reference.shape(ref_xy[:, 0], ref_xy[:, 1])
-        al = diagnostics.rigid_align(def_xyz, exact)
-        out["shape_error"] = {"rms": al["rms"], "max": al["max"]}
-    out = P.comm.bcast(out, root=0)
-    return {"ref_xy": ref_xy, "def_xyz": def_xyz, **out}
+    """The 3D slab on the segment at half-thickness h (:func:`point_scene`); writes the point folder."""
+    return _solve_point(folder, point_scene(cfg, "3d", h, length, size=size, layers=layers), comm)
 
 
 def solve_2d_point(folder: Path, model: str, h: float, nx: int, ny: int, cfg: StudyConfig,
                    length: float | None = None, comm=MPI.COMM_WORLD) -> dict:
-    """Solve a 2D model on the segment (``solver.sheet2d.Sheet2D``; the model's sphere as the start).
-
-    A thin adapter around the public pieces of ``solver.sheet2d`` (``run_ribbon`` solves only the
-    full ribbon): same mesh helper, support, start, diagnostics; the segment's length replaces ℓ.
-    """
-    import dolfinx
-
-    from nemablend.solver.newton import NewtonOptions
-    from nemablend.solver.output import write_midsurface_csv, write_summary
-    from nemablend.solver.sheet2d import MODELS, Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
-
-    name = model[3:]
-    L = cfg.L if length is None else length
-    t0 = time.perf_counter()
-    em = MODELS[name][0]
-    ref = SphereRibbon(cfg.s0, cfg.s, model=em)
-    # stretching only is degenerate (every isometric immersion of C0 is a minimiser: the Hessian is
-    # singular along infinitesimal isometries, Newton converges linearly); the energy is
-    # flat along those directions: a residual of 1e-3 h (the Newton creeps along the valley) suffices
-    nopts = NewtonOptions(verbose=False, max_it=400) if MODELS[name][2] else \
-        NewtonOptions(verbose=False, max_it=200, atol=1e-3 * h)
-    # (for the same reason the AL of the stretch model is stopped at max|P_Q(det C - 1)| <= 1e-4: measured
-    # at h = 0.03, its energy then equals the exact minimum h f1min |S| to 2e-7 relative)
-    opts = Sheet2DOptions(model=name, h=h, s0=cfg.s0, s=cfg.s, degree=2, prefix=_prefix("p"), al_max=20,
-                          newton=nopts,
-                          al_tol=1e-9 if MODELS[name][2] else 1e-4)
-    msh = ribbon_mesh(comm, L, nx, ny)
-    P = Sheet2D(msh, opts, support=ribbon_support(L))
-    print0(f"[thickness] {model} h = {h:g}: {nx}x{ny} cells, {P.dofs()['y']} dofs", comm=comm)
-    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
-    converged, err, res, damped = True, None, None, False
-    try:
-        res = P.solve(f"{model} h={h:g}")
-    except Exception as e:  # noqa: BLE001
-        if "outer loop did not converge" in str(e) and P.bending and P.curvature == "c0ip":
-            # only the lagged C0-IP has a moment lag to relax (the lifted Hessian has none)
-            print0(f"[thickness] {model} h = {h:g}: {e} -> retrying with a damped moment lag", comm=comm)
-            damped = True
-            try:
-                res = P.solve(f"{model} h={h:g} damped", relax=0.5, max_outer=200)
-            except Exception as e2:  # noqa: BLE001
-                converged, err = False, str(e2)
-        else:
-            converged, err = False, str(e)
-        if not converged:
-            print0(f"[thickness] {model} h = {h:g} FAILED: {err}", comm=comm)
-    en = P.energies()
-    cons = P.constraint_residual()
-    shp = _shape_2d(P, ref)
-    write_midsurface_csv(folder, shp["ref_xy"], shp["def_xyz"], comm=comm, gathered=True)
-    area = L * 1.0
-    summary = {
-        "scene": {"name": "sphere_ribbon_segment", "length": L, "width": 1.0, "nx": nx, "ny": ny, "degree": 2,
-                  "start": "sphere", "perturbation": {"amplitude": 1e-3, "seed": 2026}},
-        "model": model, "h": h, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.dofs()["y"]},
-        "wall_time_s": {"total": time.perf_counter() - t0, **{k: v for k, v in P.timings.items()}},
-        "continuation_steps": 1, "newton_iterations": res.iterations if res else None,
-        "converged": converged, "stable": res.stable if res else None,
-        "negative_eigenvalues": res.negative_eigenvalues if res else None,
-        "energy": {**en, "per_area": en["total"] / area},
-        "constraint_residual": cons, "midsurface": shp.get("midsurface", {}),
-        "reference": {"ribbon": ref.summary(), "shape_error": shp.get("shape_error")},
-        "damped_lag": damped, "error": err, "files": {"midsurface": "midsurface.csv"},
-    }
-    write_summary(folder, summary, comm=comm)
-    P.destroy()
-    del msh
-    _ = dolfinx
-    return summary
+    """A 2D model on the segment on nx × ny cells (:func:`point_scene`); writes the point folder."""
+    return _solve_point(folder, point_scene(cfg, model, h, length, nx=nx, ny=ny), comm)
 
 
 # ====================================================================== critical thickness

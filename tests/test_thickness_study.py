@@ -45,15 +45,16 @@ def _by_h(rows):
 
 
 def test_quick_study_is_p3_with_explicit_options(quick):
-    """The CI run is the P3 discretisation of the full study, and each 3D point records it."""
+    """The CI run is the P3 discretisation of the full study, and each 3D point's resolved scene records it."""
     from nemablend.solver.study import PointStore
     from nemablend.solver.thickness import point_key
 
     out, cfg, _ = quick
     assert (cfg.degree3d, cfg.quadrature3d, cfg.start3d) == (3, 4, "lift2d")
     for h in cfg.hs:
-        sc = PointStore(out).load(point_key("3d", h))["scene"]
-        assert (sc["degree"], sc["quadrature"], sc["start"], sc["kappa"]) == (3, 4, "lift2d", 1000.0), sc
+        sc = PointStore(out).load(point_key("3d", h))["scene"]["resolved"]
+        q = sc["discretisation"]
+        assert (q["degree"], q["quadrature"], sc["start"]["kind"], q["kappa"]) == (3, 4, "lift2d", 1000.0), sc
 
 
 def test_energy_follows_the_free_thickness_model(quick):
