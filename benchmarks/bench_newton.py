@@ -32,6 +32,7 @@ from mpi4py import MPI  # noqa: E402
 from nemablend.forms.ribbon import SphereRibbon  # noqa: E402
 from nemablend.solver import sheet2d  # noqa: E402
 from nemablend.solver.mpiutils import print0  # noqa: E402
+from nemablend.solver.problem import perturbation  # noqa: E402
 from nemablend.solver.newton import InertiaNewton, NewtonOptions  # noqa: E402
 
 #: the variants: NewtonOptions overrides (the "old" one: the defaults), plus two start levers:
@@ -98,7 +99,7 @@ def optimise_scale(P, ref: SphereRibbon, perturb: float, seed: int, lo: float = 
 
         def g(x):
             v = f(x)
-            v[2] += sheet2d.perturbation(x, perturb, seed, bbox)
+            v[2] += perturbation(x, perturb, seed, bbox)
             return v
         P.y.interpolate(g)
         P.y.x.scatter_forward()

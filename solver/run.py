@@ -252,6 +252,8 @@ def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=
 def support_points_2d(msh) -> list[tuple[float, float]]:
     """Three mesh vertices for the 3-2-1 support of any domain: nearest the centre of the bounding box,
     and nearest the centre moved by a quarter of the extent along y and along x (identical on all ranks)."""
+    from nemablend.solver.problem import nearest_point
+
     comm = msh.comm
     x = msh.geometry.x[:, :2]
     lo = np.array([comm.allreduce(float(x[:, i].min(initial=np.inf)), op=MPI.MIN) for i in range(2)])
@@ -259,11 +261,7 @@ def support_points_2d(msh) -> list[tuple[float, float]]:
     c, ext = 0.5 * (lo + hi), hi - lo
     out = []
     for off in ((0.0, 0.0), (0.0, 0.25 * ext[1]), (0.25 * ext[0], 0.0)):
-        t = c + np.array(off)
-        d = np.linalg.norm(x - t, axis=1) if len(x) else np.array([np.inf])
-        i = int(np.argmin(d))
-        best = comm.allreduce((float(d[i]), comm.rank), op=MPI.MIN)
-        p = comm.bcast(tuple(float(v) for v in x[i]) if comm.rank == best[1] else None, root=best[1])
+        p = tuple(float(v) for v in nearest_point(x, c + np.array(off), comm))
         if p in out:
             raise SceneError("the 3-2-1 support found the same vertex twice: refine the mesh (domain.size)")
         out.append(p)

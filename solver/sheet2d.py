@@ -76,7 +76,7 @@ start chord AB; C: the component normal to the start plane ABC); the constrained
 of A, so every rigid placement of every shape is admissible and the support exerts no force on a
 self-equilibrated sheet (statically determinate).
 
-Symmetry breaking: :func:`perturbation` — a smooth out-of-plane field ``ε Σ a_ij P_i(ξ) P_j(η)``
+Symmetry breaking: :func:`solver.problem.perturbation` (shared with the slab) — a smooth out-of-plane field ``ε Σ a_ij P_i(ξ) P_j(η)``
 (Legendre polynomials up to total degree 3 on the bounding box, coefficients from a seeded
 ``numpy.random.default_rng``): mesh- and rank-independent, reproducible.
 """
@@ -99,7 +99,8 @@ from nemablend.forms import energies
 from nemablend.forms import sheet as kin
 from nemablend import compat
 from nemablend.solver.mpiutils import allmax, assemble_scalar, assemble_scalars, print0
-from nemablend.solver.newton import ExtraTerm, InertiaNewton, NewtonError, NewtonOptions, NewtonResult
+from nemablend.solver.newton import ExtraTerm, InertiaNewton, NewtonOptions, NewtonResult
+from nemablend.solver.problem import outer_loop, perturbation, support_components
 
 #: model names of the CLI/demo → (energies model, constrained?, bending?)
 MODELS = {
@@ -208,32 +209,6 @@ def check_mesh(msh) -> None:
     ncell = compat.mesh_cell_count(msh)
     if not amin > 1e-10 * atot / ncell:
         raise Sheet2DError(f"the mesh has degenerate cells (smallest area {amin:.3e}, mean {atot / ncell:.3e})")
-
-
-def perturbation(x: np.ndarray, amplitude: float, seed: int, bbox: tuple[float, float, float, float]) -> np.ndarray:
-    """The documented symmetry-breaking field ``ε Σ_{i+j<=3} a_ij P_i(ξ) P_j(η)`` (out of plane).
-
-    ``ξ, η ∈ [-1, 1]`` map the bounding box ``(x0, x1, y0, y1)``; ``a_ij ~ N(0, 1)`` from
-    ``numpy.random.default_rng(seed)``, normalised so that the field's sup over the box ≤ ε.
-    """
-    from numpy.polynomial import legendre
-
-    rng = np.random.default_rng(seed)
-    x0, x1, y0, y1 = bbox
-    xi = 2 * (x[0] - x0) / (x1 - x0) - 1
-    eta = 2 * (x[1] - y0) / (y1 - y0) - 1
-    out = np.zeros_like(xi)
-    total = 0.0
-    for i in range(4):
-        for j in range(4 - i):
-            a = rng.standard_normal()
-            ci = np.zeros(i + 1)
-            ci[i] = 1.0
-            cj = np.zeros(j + 1)
-            cj[j] = 1.0
-            out += a * legendre.legval(xi, ci) * legendre.legval(eta, cj)
-            total += abs(a)  # |P_n| <= 1 on [-1, 1]
-    return amplitude * out / total
 
 
 class Sheet2D:
@@ -548,7 +523,7 @@ class Sheet2D:
         """
         if self._newton is not None:
             raise RuntimeError("set the start (and the support) before the first solve")
-        fixed = [(0, (1, 2)), (1, (2,)), (2, (2,))] if self.held_ends else [(0, (0, 1, 2)), (1, (0, 2)), (2, (2,))]
+        fixed = list(enumerate(support_components(1, self.held_ends)))  # the chord AB is along y
         self.bcs = [bc for bc in self.bcs if not getattr(bc, "_nb_support", False)]
         if self.held_ends:
             Vx, _ = compat.collapse(self.V.sub(0))
@@ -616,17 +591,17 @@ class Sheet2D:
         n_outer = self.opts.al_max if max_outer is None else max_outer
         newton = self.newton
         lagged = self.bending and self.curvature == "c0ip"
-        total_its = 0
         solve_index, self._n_solves = self._n_solves, self._n_solves + 1
         self.kappa.value = self.opts.al_kappa  # every solve starts from the smallest penalty
         kap = float(self.kappa.value) * 2 * float(self.h.value)
-        viol = change = 0.0
+        viol = 0.0
         rtol0 = newton.opts.rtol
         if self.constrained:
             self._project_g()
             viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
-        viol_prev = np.inf
-        for k in range(n_outer):
+        st = {"viol": viol, "viol_prev": np.inf, "change": 0.0, "kap": kap, "used_rtol": rtol0}
+
+        def inner(k: int) -> NewtonResult:
             if lagged:
                 if k == 0 or relax == 1.0:
                     self.y_lag.x.array[:] = self.y.x.array
@@ -635,42 +610,48 @@ class Sheet2D:
                 self.y_lag.x.scatter_forward()
             # inexact outer loop: while the constraint is far off, the inner solve need not be
             # tight (rtol follows the violation); the last loops run at the full tolerance
-            used_rtol = max(rtol0, min(self.opts.inexact_rtol, viol)) if self.opts.inexact_rtol else rtol0
-            newton.opts.rtol = used_rtol
+            st["used_rtol"] = max(rtol0, min(self.opts.inexact_rtol, st["viol"])) if self.opts.inexact_rtol else rtol0
+            newton.opts.rtol = st["used_rtol"]
             try:
-                res = newton.solve(f"{label} outer {k}")
+                return newton.solve(f"{label} outer {k}")
             finally:
                 newton.opts.rtol = rtol0
-            total_its += res.iterations
+
+        def check(k: int, res: NewtonResult) -> tuple[bool, dict]:
             if lagged:
                 ymax = allmax(float(np.abs(self.y.x.array).max(initial=0.0)), self.comm)
-                change = allmax(float(np.abs(self.y.x.array - self.y_lag.x.array).max(initial=0.0)), self.comm) / (1 + ymax)
+                st["change"] = allmax(float(np.abs(self.y.x.array - self.y_lag.x.array).max(initial=0.0)),
+                                      self.comm) / (1 + ymax)
             if self.constrained:
                 self._project_g()
-                viol = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
-            self.history.append({"solve": solve_index, "label": label, "outer": k,
-                                 "newton_iterations": res.iterations, "projected_max": viol,
-                                 "kappa": float(self.kappa.value),
-                                 "lag_change": change, "energy": res.energy, "stable": res.stable})
+                st["viol"] = allmax(float(np.abs(self._gproj.x.array).max(initial=0.0)), self.comm)
+            viol, change = st["viol"], st["change"]
             print0(f"[{label}] outer {k}: {res.iterations} Newton its, max|P_Q(det C - 1)| = {viol:.3e}, "
                    f"lag change {change:.3e}", comm=self.comm)
-            if viol <= self.opts.al_tol and change <= self.opts.lag_tol:
-                if used_rtol > rtol0 and res.iterations > 0:
-                    continue  # converged loosely: one more loop at the full inner tolerance
-                break
+            # converged loosely (an inexact inner solve that still moved): one more loop at the full tolerance
+            done = (viol <= self.opts.al_tol and change <= self.opts.lag_tol
+                    and not (st["used_rtol"] > rtol0 and res.iterations > 0))
+            return done, {"newton_iterations": res.iterations, "projected_max": viol, "kappa": float(self.kappa.value),
+                          "lag_change": change, "energy": res.energy, "stable": res.stable}
+
+        def update(k: int) -> None:
+            viol = st["viol"]
             if self.constrained and viol > self.opts.al_tol:  # al_tol = inf: a pure penalty
-                self.lam.x.array[:] += kap * self._gproj.x.array
+                self.lam.x.array[:] += st["kap"] * self._gproj.x.array
                 self.lam.x.scatter_forward()
                 # adaptive penalty (the classical AL rule): a small κ keeps the inner problems'
                 # valley of near-isometries wide (Newton steps ~ h, not ~ h/√κ); grow it only when
                 # the multiplier update alone no longer reduces the violation fast enough
-                if viol > 0.25 * viol_prev and float(self.kappa.value) < self.opts.al_kappa_max:
+                if viol > 0.25 * st["viol_prev"] and float(self.kappa.value) < self.opts.al_kappa_max:
                     self.kappa.value = min(10.0 * float(self.kappa.value), self.opts.al_kappa_max)
-                    kap = float(self.kappa.value) * 2 * float(self.h.value)
-                viol_prev = viol
-        else:
-            raise NewtonError(f"{label}: outer loop did not converge in {n_outer} loops "
-                              f"(max|P_Q(det C - 1)| = {viol:.3e}, lag change {change:.3e})")
+                    st["kap"] = float(self.kappa.value) * 2 * float(self.h.value)
+                st["viol_prev"] = viol
+
+        res, total_its, _ = outer_loop(
+            inner, check, update, n_outer,
+            lambda: (f"{label}: outer loop did not converge in {n_outer} loops "
+                     f"(max|P_Q(det C - 1)| = {st['viol']:.3e}, lag change {st['change']:.3e})"),
+            self.history, solve_index, label)
         if lagged:  # evaluate the energy of the consistent functional at y_lag = y
             self.y_lag.x.array[:] = self.y.x.array
             self.y_lag.x.scatter_forward()

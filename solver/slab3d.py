@@ -19,9 +19,10 @@ Formulation (``docs/solver3d.md``; forms in ``forms/slab.py``):
   scalar conditions, statically determinate: a free body in equilibrium has zero reactions, so the
   support does not stress the sheet (checked: the reactions are at residual level);
 * symmetry breaking: the flat state is an exact equilibrium (x₃ → −x₃ symmetry of the mirrored
-  mesh); the start adds u₃ = ε·w(x₁, x₂) with w a dome −|x−x_c|²/(2R_g) plus 10 % of a seeded
-  (``seed``) cosine series, normalised to max|w| = width — a function of the coordinates only, so
-  serial and parallel runs start identically. If a converged continuation step is not certified
+  mesh); the start adds u₃ = ε·min(ext)·(D + S/10), the shared seeded field of every problem
+  (:func:`solver.problem.perturbation`: D a dome through the centre of S, −1 at its corners, S the
+  seeded (``seed``) Legendre series of the 2D sheet) — a function of the coordinates only, so serial
+  and parallel runs start identically. If a converged continuation step is not certified
   stable, the same perturbation is added again and the step re-solved (Newton's own random-vector
   saddle escape is switched off: it is not rank-count independent);
 * starts: ``flat`` (perturbed reference, continuation in s from s₀), ``sphere`` (the analytic
@@ -52,7 +53,8 @@ from nemablend.forms import slab as slabforms
 from nemablend.forms.energies import free_thickness_stretches, rho
 from nemablend import compat
 from nemablend.solver.mpiutils import Timer, allmax, allmin, assemble_scalar, print0
-from nemablend.solver.newton import InertiaNewton, NewtonError, NewtonOptions, NewtonResult
+from nemablend.solver.newton import InertiaNewton, NewtonOptions, NewtonResult
+from nemablend.solver.problem import nearest_point, outer_loop, perturbation, support_components
 
 
 class SlabError(ValueError):
@@ -329,20 +331,8 @@ class SlabProblem:
 
     def _nearest_dof_point(self, target: np.ndarray) -> np.ndarray:
         """Coordinates of the node nearest to ``target`` among the nodes on its ζ level (global, identical on all ranks)."""
-        X = self.V.tabulate_dof_coordinates()
-        n = self.V.dofmap.index_map.size_local
-        X = X[:n]
-        X = X[np.abs(X[:, 2] - target[2]) < 1e-10]
-        if len(X):
-            d = np.linalg.norm(X - target, axis=1)
-            i = int(np.argmin(d))
-            best = (float(d[i]), self.comm.rank)
-            pt = X[i]
-        else:
-            best, pt = (np.inf, self.comm.rank), np.zeros(3)
-        allb = self.comm.allgather(best)
-        owner = min(allb)[1]
-        return self.comm.bcast(pt if self.comm.rank == owner else None, root=owner)
+        X = self.V.tabulate_dof_coordinates()[: self.V.dofmap.index_map.size_local]
+        return nearest_point(X[np.abs(X[:, 2] - target[2]) < 1e-10], target, self.comm)
 
     def _point_supports(self):
         o = self.opts
@@ -367,7 +357,7 @@ class SlabProblem:
         bcs = []
         # rollers on the end faces leave the translations in y and z and the rotations about x and y:
         # P1 holds y and z, P2 (beside it in x) and P3 (above it in y) hold z
-        comps_of = ((P1, (1, 2)), (P2, (2,)), (P3, (2,))) if o.held_ends else ((P1, (0, 1, 2)), (P2, (1, 2)), (P3, (2,)))
+        comps_of = zip((P1, P2, P3), support_components(0, o.held_ends))  # the chord P1P2 is along x
         for P, comps in comps_of:
             for i in comps:
                 Vi, _ = compat.collapse(self.V.sub(i))
@@ -389,26 +379,19 @@ class SlabProblem:
 
     # ------------------------------------------------------------------ starts
     def perturbation_field(self) -> Callable[[np.ndarray], np.ndarray]:
-        """The documented seeded perturbation w as a callable for ``Function.interpolate``."""
+        """The seeded perturbation u₃ = ε·min(ext)·(D + S/10) (:func:`solver.problem.perturbation`: the
+        dome through the centre of S with a tenth of the seeded series) for ``Function.interpolate``."""
         o = self.opts
         if self.comm.rank == 0:
             p = self.md.tri.points
-            lo, hi, cen = p.min(axis=0), p.max(axis=0), p.mean(axis=0)
+            lo, hi = p.min(axis=0), p.max(axis=0)
         else:
-            lo = hi = cen = None
-        lo, hi, cen = self.comm.bcast((lo, hi, cen), root=0)
-        ext = hi - lo
-        rng = np.random.default_rng(o.seed)
-        coef = rng.standard_normal((4, 4))
-        Rg = 2.0 * max(ext)
+            lo = hi = None
+        lo, hi = self.comm.bcast((lo, hi), root=0)
+        bbox, amp = (lo[0], hi[0], lo[1], hi[1]), o.perturbation * float(min(hi - lo))
 
         def w(x):
-            X, Y = (x[0] - lo[0]) / ext[0], (x[1] - lo[1]) / ext[1]
-            dome = -((x[0] - cen[0]) ** 2 + (x[1] - cen[1]) ** 2) / (2 * Rg)
-            series = sum(coef[i, j] * np.cos(np.pi * i * X) * np.cos(np.pi * j * Y) for i in range(4) for j in range(4))
-            dome_max = (0.25 * (ext[0] ** 2 + ext[1] ** 2)) / (2 * Rg)
-            val = dome / dome_max + 0.1 * series / np.abs(coef).sum()
-            return np.vstack([0 * X, 0 * X, o.perturbation * min(ext) * val])
+            return np.vstack([0 * x[0], 0 * x[0], perturbation(x, amp, o.seed, bbox, dome=1.0, series=0.1)])
 
         return w
 
@@ -648,29 +631,32 @@ class SlabProblem:
         returned inertia is then that of the subspace.
         """
         o = self.opts
-        its, t0, last = 0, time.perf_counter(), None
-        outer = 0
+        t0 = time.perf_counter()
         solve_index, self._n_solves = self._n_solves, self._n_solves + 1
         self._sync_h()  # h may have been changed directly (continuation_h sets self.h.value)
         newton = self.mirror_newton() if mirror else self.newton
-        for outer in range(1, o.al_max_outer + 1):
+        viol: dict = {}
+
+        def inner(k: int) -> NewtonResult:
             with self.timer("solve"):
-                last = newton.solve(label=f"{label} AL{outer}" if label else f"AL{outer}")
-            its += last.iterations
-            viol = self.constraint_violations()
-            self.history.append({"solve": solve_index, "label": label, "outer": outer,
-                                 "newton_its": last.iterations, **viol, "energy": self.energies()["total"]})
+                return newton.solve(label=f"{label} AL{k}" if label else f"AL{k}")
+
+        def check(k: int, res: NewtonResult) -> tuple[bool, dict]:
+            viol.clear()
+            viol.update(self.constraint_violations())
             if o.verbose:
-                print0(f"  [{label or 'AL'}] outer {outer}: Newton its {last.iterations}, "
-                       + ", ".join(f"{CONSTRAINT_LABELS.get(k, k)} = {v:.3e}" for k, v in viol.items()), comm=self.comm)
-            if o.incompressibility == "penalty" or max(viol.values()) <= o.al_tol:
-                break
-            self.update_multipliers()
-        else:
-            raise NewtonError(f"{label}: augmented Lagrangian did not reach "
-                              f"{' and '.join(CONSTRAINT_LABELS.get(k, k) for k in viol)} <= {o.al_tol:g} in "
-                              f"{o.al_max_outer} outer iterations (last {', '.join(f'{v:.3e}' for v in viol.values())}); "
-                              "raise kappa")
+                print0(f"  [{label or 'AL'}] outer {k}: Newton its {res.iterations}, "
+                       + ", ".join(f"{CONSTRAINT_LABELS.get(n, n)} = {v:.3e}" for n, v in viol.items()), comm=self.comm)
+            done = o.incompressibility == "penalty" or max(viol.values()) <= o.al_tol
+            return done, {"newton_its": res.iterations, **viol, "energy": self.energies()["total"]}
+
+        last, its, outer = outer_loop(
+            inner, check, lambda k: self.update_multipliers(), o.al_max_outer,
+            lambda: (f"{label}: augmented Lagrangian did not reach "
+                     f"{' and '.join(CONSTRAINT_LABELS.get(n, n) for n in viol)} <= {o.al_tol:g} in "
+                     f"{o.al_max_outer} outer iterations (last {', '.join(f'{v:.3e}' for v in viol.values())}); "
+                     "raise kappa"),
+            self.history, solve_index, label, first=1)
         self.al_iterations += outer
         return dataclasses.replace(last, iterations=its, energy=self.energies()["total"],
                                    wall_time=time.perf_counter() - t0)

@@ -115,7 +115,7 @@ def test_the_seeded_start_does_not_depend_on_the_partition(tmp_path: Path, scene
     # node for node: round-off of the node coordinates (~1e-16) times the field's slope (~eps)
     assert np.allclose(v1, v2, rtol=0, atol=1e-13 * max(1.0, eps)), float(np.abs(v1 - v2).max())
     if scene is SCENE_2D:  # the documented field: ε Σ a_ij P_i(ξ) P_j(η) on the bounding box [0, 1]²
-        from nemablend.solver.sheet2d import perturbation
+        from nemablend.solver.problem import perturbation
 
         expected = perturbation(x1.T, eps, meta["seed"], (0.0, 1.0, 0.0, 1.0))
         assert np.allclose(z, expected, rtol=0, atol=1e-14), float(np.abs(z - expected).max())

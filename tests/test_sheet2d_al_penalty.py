@@ -109,7 +109,7 @@ def test_cell_mean_penalty_energy_gradient_hessian(intra):
 def _refix(penalty: str, intra: float | None, tag: str) -> dict:
     """Solve with κ from 10 (adaptive); then, at that state and multiplier, the problem with κ = 1000:
     its residual there, and its solve from the state perturbed by 1e-4 (out of plane, seeded)."""
-    from nemablend.solver.sheet2d import perturbation
+    from nemablend.solver.problem import perturbation
 
     extra = {"al_intra_kappa": intra} if intra is not None else {}
     ref, A = _problem(penalty, kappa=10.0, prefix=f"alp_a{tag}_", nx=12, ny=2, **extra)
