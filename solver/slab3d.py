@@ -33,12 +33,15 @@ Formulation (``docs/solver3d.md``; forms in ``forms/slab.py``):
   :func:`sheet2d_ribbon`); each start is moved rigidly to satisfy the point supports;
 * h-dependent quantities (volume, E/(2h|S|), the Newton's absolute tolerance) follow the current h
   (:meth:`SlabProblem.set_h`; re-synced at every AL solve).
+
+:class:`SlabProblem` is split by job: its set-up, supports, the AL solve, continuation and
+certificates here; its starts in ``solver.slab3d_starts`` and its diagnostics and output in
+``solver.slab3d_output`` (mixins of the one class).
 """
 from __future__ import annotations
 
 import dataclasses
 import time
-from pathlib import Path
 from typing import Any, Callable
 
 import dolfinx
@@ -50,11 +53,15 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from nemablend.forms import slab as slabforms
-from nemablend.forms.energies import free_thickness_stretches, rho
 from nemablend import compat
-from nemablend.solver.mpiutils import Timer, allmax, allmin, assemble_scalar, print0
+from nemablend.solver.mpiutils import Timer, allmax, assemble_scalar, print0
 from nemablend.solver.newton import InertiaNewton, NewtonOptions, NewtonResult
-from nemablend.solver.problem import nearest_point, outer_loop, perturbation, support_components
+from nemablend.solver.problem import nearest_point, outer_loop, support_components
+from nemablend.solver.slab3d_output import SlabDiagnostics
+from nemablend.solver.slab3d_starts import SlabStarts, eval_on_other_mesh
+
+__all__ = ["SlabError", "SlabOptions", "SlabProblem", "ribbon_problem", "eval_on_other_mesh", "tet_rule_min_weight",
+           "DEFAULT_QUADRATURE", "director_expression"]
 
 
 class SlabError(ValueError):
@@ -151,52 +158,7 @@ def director_expression(director: Any, x: Any) -> Any:
     return slabforms.pad_director(director)
 
 
-def eval_on_other_mesh(f: dolfinx.fem.Function, points: np.ndarray, comm) -> np.ndarray:
-    """Values of ``f`` at ``points`` (this rank's own M×3 list; each rank may ask different points).
-
-    ``f`` may live on another mesh with another partition (e.g. a 2D sheet solution queried at the
-    nodes of a slab): the points of all ranks are gathered, every rank evaluates those in its owned
-    cells (``compat.eval_points``), and a sum-reduction over ranks (averaging points found by
-    several ranks, on partition boundaries) returns each rank its own rows. Collective; the same
-    on dolfinx 0.5 and 0.9 (dolfinx ≥ 0.8's ``interpolate_nonmatching`` needs meshes of the same
-    dimension, which a 2D sheet and its 3D slab are not). A point found nowhere but within 1e-10 of the
-    bounding box of f's mesh (round-off at a boundary, measured: ζ = −1.0000000000000002 on P3 nodes) is
-    clipped to the box and evaluated there. Raises if a point lies outside f's mesh.
-    """
-    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-    counts = comm.allgather(len(pts))
-    allpts = np.concatenate(comm.allgather(pts)) if sum(counts) else np.zeros((0, 3))
-    loc = compat.eval_points(f, allpts)
-    found = ~np.isnan(loc[:, 0])
-    val = np.where(found[:, None], loc, 0.0)
-    tot = np.zeros_like(val)
-    cnt = np.zeros(len(found))
-    comm.Allreduce(val, tot)
-    comm.Allreduce(found.astype(np.float64), cnt)
-    miss = cnt == 0
-    if np.any(miss):  # round-off outside the source mesh (a P3 node at ζ = −1 − 2e-16): clip to its box, retry
-        xg = f.function_space.mesh.geometry.x
-        lo = np.array([comm.allreduce(float(xg[:, i].min()) if len(xg) else np.inf, op=MPI.MIN) for i in range(3)])
-        hi = np.array([comm.allreduce(float(xg[:, i].max()) if len(xg) else -np.inf, op=MPI.MAX) for i in range(3)])
-        tol = 1e-10 * max(float(np.max(hi - lo)), 1.0)
-        q = allpts[miss]
-        near = np.all((q >= lo - tol) & (q <= hi + tol), axis=1)
-        loc2 = compat.eval_points(f, np.clip(q, lo, hi))
-        ok2 = ~np.isnan(loc2[:, 0]) & near
-        val2, cnt2 = np.where(ok2[:, None], loc2, 0.0), ok2.astype(np.float64)
-        tot2, c2 = np.zeros_like(val2), np.zeros(len(q))
-        comm.Allreduce(val2, tot2)
-        comm.Allreduce(cnt2, c2)
-        tot[miss], cnt[miss] = tot2, c2
-    if np.any(cnt == 0):
-        bad = allpts[np.argmax(cnt == 0)]
-        raise SlabError(f"{int((cnt == 0).sum())} points lie outside the mesh of {f.name!r} (first: {bad.tolist()})")
-    out = tot / cnt[:, None]
-    off = int(sum(counts[:comm.rank]))
-    return out[off:off + len(pts)]
-
-
-class SlabProblem:
+class SlabProblem(SlabStarts, SlabDiagnostics):
     """The slab over a mesh from ``meshes.slab_3d`` (scaled thickness coordinate, h = 1); the interface
     :class:`solver.problem.Problem`.
 
@@ -376,178 +338,6 @@ class SlabProblem:
                 (self.V.sub(0), Vx), lambda x: np.isclose(x[0], lo[0], atol=tol) | np.isclose(x[0], hi[0], atol=tol))
             bcs.append(dolfinx.fem.dirichletbc(dolfinx.fem.Function(Vx), dofs, self.V.sub(0)))
         return bcs, np.array([P1, P2, P3])
-
-    # ------------------------------------------------------------------ starts
-    def perturbation_field(self) -> Callable[[np.ndarray], np.ndarray]:
-        """The seeded perturbation u₃ = ε·min(ext)·(D + S/10) (:func:`solver.problem.perturbation`: the
-        dome through the centre of S with a tenth of the seeded series) for ``Function.interpolate``."""
-        o = self.opts
-        if self.comm.rank == 0:
-            p = self.md.tri.points
-            lo, hi = p.min(axis=0), p.max(axis=0)
-        else:
-            lo = hi = None
-        lo, hi = self.comm.bcast((lo, hi), root=0)
-        bbox, amp = (lo[0], hi[0], lo[1], hi[1]), o.perturbation * float(min(hi - lo))
-
-        def w(x):
-            return np.vstack([0 * x[0], 0 * x[0], perturbation(x, amp, o.seed, bbox, dome=1.0, series=0.1)])
-
-        return w
-
-    def perturb(self) -> None:
-        """Add ε·w to u (then rigidly re-satisfy the supports; w vanishes nowhere in particular)."""
-        if self.opts.perturbation == 0:
-            return
-        V = self.V
-        du = dolfinx.fem.Function(V)
-        du.interpolate(self.perturbation_field())
-        self.u.x.array[:] += du.x.array
-        self.u.x.scatter_forward()
-        self._rigid_normalise()
-
-    def start_flat(self) -> None:
-        """u = ε·w at s = s₀ (the reference is the exact equilibrium there, with λ = 2)."""
-        self.u.x.array[:] = 0.0
-        self.s.value = self.opts.s0
-        self.lam.x.array[:] = 2.0
-        self.perturb()
-
-    def start_lift(self, midsurface: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                   normal: Callable[[np.ndarray, np.ndarray], np.ndarray], thickness_stretch: float | None = None,
-                   s: float | None = None) -> None:
-        """u from a mid-surface map: f(x, y, x₃) = y(x, y) + x₃·t·ν(x, y) (Kirchhoff–Love-like lift).
-
-        Args:
-            midsurface: (x, y) arrays → (N, 3) deformed mid-surface points.
-            normal: (x, y) → (N, 3) unit normals.
-            thickness_stretch: t (default: the free-body value ρ^(−1/6) at s).
-            s: the actuation at which the lift is meant (default opts.s); sets ``self.s``.
-        """
-        s = self.opts.s if s is None else s
-        self.s.value = s
-        t = free_thickness_stretches(self.opts.s0, s)[2] if thickness_stretch is None else thickness_stretch
-        h = float(self.h.value)
-
-        def f(x):
-            Y = np.asarray(midsurface(x[0], x[1]))
-            nu = np.asarray(normal(x[0], x[1]))
-            pos = Y + (h * x[2] * t)[:, None] * nu
-            return (pos - np.column_stack([x[0], x[1], h * x[2]])).T
-
-        self.u.interpolate(f)
-        self.u.x.scatter_forward()
-        self.lam.x.array[:] = 2.0 * float(rho(self.opts.s0, s)) ** (-1.0 / 3.0)  # free-body pressure
-        self._rigid_normalise()
-
-    def start_sphere(self, s: float | None = None) -> None:
-        """The analytic free-thickness sphere zone of ``forms.SphereRibbon`` as the start (ribbon only)."""
-        from nemablend.forms import SphereRibbon
-
-        s = self.opts.s if s is None else s
-        rib = SphereRibbon(self.opts.s0, s, model="free-thickness")
-        self.start_lift(rib.shape, rib.normal, s=s)
-
-    def start_from_sheet(self, y2d: dolfinx.fem.Function, s: float | None = None) -> dict:
-        """Lift a 2D free-thickness solution y(x₁, x₂) (a P_k 3-vector on a 2D mesh of the same S).
-
-        f(x, x₃) = y + x₃·t·ν with ν = a/|a|, a = ∂₁y × ∂₂y, and t = 1/|a| the free-thickness
-        thickness stretch (the sheet keeps its volume: thickness 2h/J, J = |a| the area stretch;
-        ≈ ρ^(−1/6), the constant of :meth:`start_lift`, but local). The 2D mesh and its partition
-        need not match the slab's: the 2D fields are evaluated at the slab's P2 nodes by
-        :func:`eval_on_other_mesh` (point evaluation; works on 0.5 and 0.9). Sets s and λ = 2ρ^(−1/3)
-        and moves the result rigidly onto the 3-2-1 support.
-
-        Returns: {"J_min", "J_max"} of the 2D area stretch at the nodes (diagnostics).
-        """
-        s = self.opts.s if s is None else s
-        self.s.value = s
-        msh2 = y2d.function_space.mesh
-        G = ufl.grad(y2d)
-        a_expr = ufl.cross(ufl.as_vector([G[i, 0] for i in range(3)]), ufl.as_vector([G[i, 1] for i in range(3)]))
-        el = y2d.function_space.ufl_element()
-        deg = max(int(el.degree() if callable(el.degree) else el.degree) - 1, 0)  # a method in 0.5, a property in 0.9
-        A = dolfinx.fem.Function(compat.function_space(msh2, "DG", 2 * deg, (3,)))  # a is exact in DG(2k−2)
-        compat.interpolate(A, a_expr)
-        h = float(self.h.value)
-        Xd = self.V.tabulate_dof_coordinates()
-        n = len(self.u.x.array) // 3
-        Xd = Xd[:n]
-        xy, inv = np.unique(np.round(Xd[:, :2], 12), axis=0, return_inverse=True)
-        inv = np.asarray(inv).ravel()
-        Q = np.column_stack([xy, np.zeros(len(xy))])
-        Y = eval_on_other_mesh(y2d, Q, self.comm)
-        a = eval_on_other_mesh(A, Q, self.comm)
-        J = np.linalg.norm(a, axis=1)
-        nu, t = a / J[:, None], 1.0 / J
-        x3 = h * Xd[:, 2]
-        pos = Y[inv] + (x3 * t[inv])[:, None] * nu[inv]
-        self.u.x.array[:] = (pos - np.column_stack([Xd[:, 0], Xd[:, 1], x3])).ravel()
-        self.u.x.scatter_forward()
-        self.lam.x.array[:] = 2.0 * float(rho(self.opts.s0, s)) ** (-1.0 / 3.0)  # free-body pressure
-        self._rigid_normalise()
-        return {"J_min": allmin(float(J.min()) if len(J) else np.inf, self.comm),
-                "J_max": allmax(float(J.max()) if len(J) else -np.inf, self.comm)}
-
-    def _rigid_normalise(self) -> None:
-        """Move the current deformation rigidly so that it satisfies the 3-2-1 support exactly.
-
-        With held ends (rollers) only u₃ is corrected, by the plane a + b x + c y through its values at
-        the three points (an infinitesimal rigid motion: the rollers fix the frame, and the starts of a
-        held sheet are flat plus a small perturbation).
-        """
-        P = self.support_points
-        vals = self.eval(self.u, P)
-        h = float(self.h.value)
-        if self.opts.held_ends:
-            M = np.column_stack([np.ones(3), P[:, 0], P[:, 1]])
-            coef = np.linalg.solve(M, vals[:, 2])
-            Xd = self.V.tabulate_dof_coordinates()
-            U = self.u.x.array.reshape(-1, 3)
-            U[:, 2] -= coef[0] + coef[1] * Xd[: len(U), 0] + coef[2] * Xd[: len(U), 1]
-            self.u.x.scatter_forward()
-            return
-        f = P * np.array([1, 1, h]) + vals  # deformed positions (physical; P is on the scaled mesh)
-        p1 = f[0]
-        v2, v3 = f[1] - p1, f[2] - p1
-        g1 = v2 / np.linalg.norm(v2)
-        g2 = v3 - (v3 @ g1) * g1
-        g2 /= np.linalg.norm(g2)
-        g3 = np.cross(g1, g2)
-        b = P[1][1] - P[0][1]
-        L2 = np.linalg.norm(v2)
-        alpha = np.sqrt(max(L2 ** 2 - b ** 2, 0.0)) * np.sign(P[1][0] - P[0][0])
-        a1 = np.array([alpha, b, 0.0]) / L2
-        a2 = np.cross([0.0, 0.0, 1.0], a1)
-        a2 /= np.linalg.norm(a2)
-        if (v3 @ g2) * a2[1] * (P[2][1] - P[0][1]) < 0:
-            a2 = -a2
-        a3 = np.cross(a1, a2)
-        Rm = np.column_stack([a1, a2, a3]) @ np.column_stack([g1, g2, g3]).T
-        P0 = P[0]
-        # u_new(X) = Rm (X + u(X) − p1) + P0 − X, applied dof-wise (u's dof coordinates are its nodes)
-        Xd = self.V.tabulate_dof_coordinates().copy()
-        Xd[:, 2] *= h
-        U = self.u.x.array.reshape(-1, 3)
-        pos = Xd[: len(U)] + U
-        self.u.x.array[:] = ((pos - p1) @ Rm.T + P0 * np.array([1, 1, h]) - Xd[: len(U)]).ravel()
-        self.u.x.scatter_forward()
-
-    # ------------------------------------------------------------------ evaluation
-    def eval(self, f: dolfinx.fem.Function, points_scaled: np.ndarray) -> np.ndarray:
-        """Values of f at points of the *scaled* mesh (M×3), identical on every rank."""
-        loc = compat.eval_points(f, points_scaled)
-        parts = self.comm.gather(loc, root=0)
-        if self.comm.rank == 0:
-            out = np.full_like(loc, np.nan)
-            for prt in parts:
-                ok = ~np.isnan(prt[:, 0]) & np.isnan(out[:, 0])
-                out[ok] = prt[ok]
-            if np.isnan(out).any():
-                raise SlabError(f"{int(np.isnan(out[:, 0]).sum())} evaluation points lie outside the slab")
-        else:
-            out = None
-        return self.comm.bcast(out, root=0)
 
     # ------------------------------------------------------------------ solves
     def energies(self) -> dict[str, float]:
@@ -762,133 +552,11 @@ class SlabProblem:
                 "null_pivots": res.zero_pivots, "negative_eigenvalues_10kappa": neg10, "stable": res.stable,
                 "newton_iterations": res.iterations, "energy": res.energy, "midsurface_z_span": zspan, **out}
 
-    # ------------------------------------------------------------------ diagnostics
-    def midsurface(self) -> tuple[np.ndarray, np.ndarray]:
-        """(reference x, y of the vertices of S; deformed mid-surface points) on every rank."""
-        pts = self.comm.bcast(self.md.tri.points if self.comm.rank == 0 else None, root=0)
-        P = np.column_stack([pts, np.zeros(len(pts))])
-        U = self.eval(self.u, P)
-        return pts, np.column_stack([pts, np.zeros(len(pts))]) + U
-
-    def thickness_profiles(self, samples: np.ndarray, nz: int = 9) -> list[dict]:
-        """φ(x₃) = (f(x, x₃) − f(x, 0))·ν at sample points of S, ν the mid-surface normal there, and the
-        mid-surface's area stretch J = |∂₁f × ∂₂f| there (central differences of f on ζ = 0)."""
-        h = float(self.h.value)
-        zs = np.linspace(-1, 1, nz)
-        out = []
-        ext = 1e-4
-        for (x, y) in np.atleast_2d(samples):
-            P = np.array([[x, y, z] for z in zs])
-            f = P * np.array([1, 1, h]) + self.eval(self.u, P)
-            dx = np.array([[x + ext, y, 0], [x - ext, y, 0], [x, y + ext, 0], [x, y - ext, 0]])
-            fd = dx * np.array([1, 1, 0]) + self.eval(self.u, dx)
-            nu = np.cross(fd[0] - fd[1], fd[2] - fd[3])
-            J = float(np.linalg.norm(nu)) / (2 * ext) ** 2
-            nu /= np.linalg.norm(nu)
-            f0 = f[nz // 2]
-            phi = (f - f0) @ nu
-            tang = np.linalg.norm((f - f0) - np.outer(phi, nu), axis=1)
-            coef = np.polyfit(zs * h, phi, 3)  # φ ≈ c1 x3 + c2 x3² + c3 x3³
-            out.append({"x": float(x), "y": float(y), "x3": (zs * h).tolist(), "phi": phi.tolist(),
-                        "thickness_stretch": float((phi[-1] - phi[0]) / (2 * h)),
-                        "phi_prime0": float(coef[2]), "phi_quadratic": float(coef[1]),
-                        "max_tangential_offset": float(tang.max()), "J": J})
-        return out
-
-    def field_J_range(self) -> dict:
-        """min/max of det F at the centroids and at the DG2 nodes (pointwise, not constrained)."""
-        Jc = self.centroid_J()
-        n = self.Q.dofmap.index_map.size_local
-        Q2 = compat.function_space(self.msh, "DG", 2)
-        J2 = dolfinx.fem.Function(Q2)
-        compat.interpolate(J2, self.J)
-        n2 = Q2.dofmap.index_map.size_local
-        return {"centroid_min": allmin(float(Jc[:n].min()), self.comm), "centroid_max": allmax(float(Jc[:n].max()), self.comm),
-                "pointwise_min": allmin(float(J2.x.array[:n2].min()), self.comm),
-                "pointwise_max": allmax(float(J2.x.array[:n2].max()), self.comm)}
-
-    def reactions(self) -> float:
-        """max |R| at the point-supported dofs (zero for a self-equilibrated body: the points are stress-free;
-        the rollers of held ends carry the sheet's tension and are not counted)."""
-        import dolfinx.fem.petsc
-        from petsc4py import PETSc
-
-        b = self.newton.b
-        with b.localForm() as loc:
-            loc.set(0.0)
-        for r in self.newton.R_parts:
-            dolfinx.fem.petsc.assemble_vector(b, r)
-        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        vals = []
-        for bc in self.bcs[: self._n_point_bcs]:
-            idx = bc.dof_indices()[0] if hasattr(bc, "dof_indices") else bc.dof_indices
-            n = self.V.dofmap.index_map.size_local * 3
-            idx = idx[idx < n]
-            vals.append(np.abs(b.array[idx]).max() if len(idx) else 0.0)
-        return allmax(max(vals) if vals else 0.0, self.comm)
-
     def dofs(self) -> dict[str, int]:
         """Global unknowns by field: the displacement ``u`` (scalar components) and the DG0 ``multiplier`` λ."""
         im = self.V.dofmap.index_map
         return {"u": int(im.size_global * self.V.dofmap.index_map_bs),
                 "multiplier": int(self.Q.dofmap.index_map.size_global)}
-
-    def diagnostics(self, samples: np.ndarray | None = None, ribbon_ends: tuple[float, float] | None = None) -> dict:
-        """The spec's diagnostics of the current state (collective)."""
-        from nemablend.solver.diagnostics import end_gap, fit_sphere
-
-        ref, deff = self.midsurface()
-        E = self.energies()["total"]
-        d = {"energy": {"total": E, "per_2h_area": E / self.vol},
-             "det_F": self.field_J_range(), "constraint_residual": self.constraint_residual(),
-             "dofs": self.dofs()}
-        try:
-            fs = fit_sphere(deff)
-            d["midsurface"] = {"sphere_radius": fs["radius"], "sphere_center": fs["center"],
-                               "sphere_rms": fs["rms"], "sphere_max_dev": fs["max_dev"]}
-        except ValueError:
-            d["midsurface"] = {"sphere_radius": float("inf"), "sphere_center": None, "sphere_rms": None,
-                               "sphere_max_dev": None, "flat": True}
-        if ribbon_ends is not None:
-            d["midsurface"]["end_gap"] = end_gap(ref, deff, *ribbon_ends)
-        if samples is not None:
-            d["thickness_profiles"] = self.thickness_profiles(samples)
-        d["support_reaction_max"] = self.reactions()
-        return d, ref, deff
-
-    # ------------------------------------------------------------------ output
-    def director_field(self) -> dolfinx.fem.Function:
-        """n = Fm/|Fm| interpolated into P1 (for ParaView)."""
-        P1 = compat.function_space(self.msh, "Lagrange", 1, (3,))
-        n = dolfinx.fem.Function(P1, name="director_n")
-        compat.interpolate(n, slabforms.conveyed_director(self.F, self.m))
-        return n
-
-    def write_fields(self, path: str | Path) -> Path:
-        """XDMF of u, n, J and the thickness stretch |F e3| on the *physical* slab (x₃ = hζ)."""
-        from nemablend.solver.output import write_xdmf
-
-        P1 = compat.function_space(self.msh, "Lagrange", 1)
-        J1 = dolfinx.fem.Function(P1, name="det_F")
-        compat.interpolate(J1, self.J)
-        l3 = dolfinx.fem.Function(P1, name="thickness_stretch")
-        Fe3 = self.F * ufl.as_vector([0.0, 0.0, 1.0])
-        compat.interpolate(l3, ufl.sqrt(ufl.inner(Fe3, Fe3)))
-        h = float(self.h.value)
-        x = self.msh.geometry.x
-        x[:, 2] *= h  # ParaView sees the physical slab; restored below
-        try:
-            return write_xdmf(path, self.msh, [self.u, self.director_field(), J1, l3],
-                              ["displacement", "director_n", "det_F", "thickness_stretch"])
-        finally:
-            x[:, 2] /= h
-
-    def thickness_stretch_at(self, ref_xy: np.ndarray) -> np.ndarray:
-        P1 = compat.function_space(self.msh, "Lagrange", 1)
-        l3 = dolfinx.fem.Function(P1)
-        Fe3 = self.F * ufl.as_vector([0.0, 0.0, 1.0])
-        compat.interpolate(l3, ufl.sqrt(ufl.inner(Fe3, Fe3)))
-        return self.eval(l3, np.column_stack([ref_xy, np.zeros(len(ref_xy))]))[:, 0]
 
     def destroy(self) -> None:
         self.newton.destroy()

@@ -315,17 +315,33 @@ def _bisect(evaluate, lo: float, hi: float, rtol: float, log) -> dict:
     return {"bracket": [lo, hi], "h_critical": math.sqrt(lo * hi), "states": states}
 
 
+def _flat_branch_3d(cfg: StudyConfig, size: float, prefix: str, comm):
+    """The 3D slab on the segment (mirror-symmetric mesh, ``crit_layers``, no perturbation) followed on
+    its flat branch to the target s at h = ``crit_bracket[1]`` (continuation in s from the stress-free
+    reference, unstable steps kept: the flat state is followed, not left) — the start of every 3D
+    flat-state certificate, which then changes only h (:meth:`SlabProblem.flat_state`)."""
+    from nemablend.solver.slab3d import ribbon_problem
+
+    prob = ribbon_problem(cfg.L, size, cfg.crit_layers, cfg.slab_options(cfg.crit_bracket[1], _prefix(prefix), 0.0),
+                          comm=comm)
+    prob.start_flat()
+    prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
+    return prob
+
+
+def _certified(states: list[dict]) -> bool:
+    """Every flat state of a bisection or check was solved and certified (its inertia was counted)."""
+    return bool(states) and all(st.get("negative_eigenvalues") is not None for st in states)
+
+
 def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
     """Critical thickness of the flat segment in 3D (mirror-symmetric mesh, no perturbation)."""
     from nemablend.solver.output import write_summary
-    from nemablend.solver.slab3d import ribbon_problem
 
     t0 = time.perf_counter()
     lo, hi = cfg.crit_bracket
-    opts = cfg.slab_options(hi, _prefix("c"), perturbation=0.0)
-    prob = ribbon_problem(cfg.L, cfg.crit_size, cfg.crit_layers, opts, comm=comm)
-    prob.start_flat()
-    prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
+    prob = _flat_branch_3d(cfg, cfg.crit_size, "c", comm)
+    opts = prob.opts
     rec = []
 
     def evaluate(h):
@@ -340,7 +356,7 @@ def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
     summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "size": cfg.crit_size,
                          "layers": cfg.crit_layers, "degree": opts.degree, "quadrature": opts.quadrature,
                          "kappa": opts.kappa, "al_tol": opts.al_tol}, "model": "3d", "s0": cfg.s0, "s": cfg.s,
-               "dofs": prob.dofs(), "converged": True, "bracket_found": out["bracket"] is not None, "critical": out,
+               "dofs": prob.dofs(), "converged": _certified(rec), "bracket_found": out["bracket"] is not None, "critical": out,
                "states": rec,
                "wall_time_s": {"total": time.perf_counter() - t0}}
     write_summary(folder, summary, comm=comm)
@@ -353,15 +369,10 @@ def flat_certificate_3d(h: float, sizes: Sequence[float], cfg: StudyConfig, comm
 
     The flat branch is followed as in :func:`critical_3d` (continuation in s at h = crit_bracket[1],
     then h directly); returns the negative pivots at κ and 10κ per size."""
-    from nemablend.solver.slab3d import ribbon_problem
-
     rows = []
     for size in sizes:
         t0 = time.perf_counter()
-        prob = ribbon_problem(cfg.L, size, cfg.crit_layers, cfg.slab_options(cfg.crit_bracket[1], _prefix("f"), 0.0),
-                              comm=comm)
-        prob.start_flat()
-        prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
+        prob = _flat_branch_3d(cfg, size, "f", comm)
         st = prob.flat_state(h)
         st.update({"size": size, "layers": cfg.crit_layers, "degree": cfg.degree3d, "quadrature": cfg.quadrature3d,
                    "dofs": prob.dofs(), "wall_time": time.perf_counter() - t0})
@@ -378,15 +389,12 @@ def critical_check_3d(folder: Path, bracket: Sequence[float] | None, cfg: StudyC
     The flat branch is followed as in :func:`critical_3d` (continuation in s at crit_bracket[1], then
     h, thick to thin): the bracket is mesh-converged if hi is stable and lo unstable on this mesh too."""
     from nemablend.solver.output import write_summary
-    from nemablend.solver.slab3d import ribbon_problem
 
     t0 = time.perf_counter()
-    opts = cfg.slab_options(cfg.crit_bracket[1], _prefix("k"), perturbation=0.0)
+    opts = cfg.slab_options(cfg.crit_bracket[1], _prefix("k"), perturbation=0.0)  # its discretisation is recorded
     states = []
     if bracket:
-        prob = ribbon_problem(cfg.L, cfg.crit_check_size, cfg.crit_layers, opts, comm=comm)
-        prob.start_flat()
-        prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
+        prob = _flat_branch_3d(cfg, cfg.crit_check_size, "k", comm)
         for h in sorted(bracket, reverse=True):
             st = prob.flat_state(h)
             st.update({"size": cfg.crit_check_size, "layers": cfg.crit_layers, "dofs": prob.dofs()})
@@ -397,7 +405,7 @@ def critical_check_3d(folder: Path, bracket: Sequence[float] | None, cfg: StudyC
     summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "size": cfg.crit_check_size,
                          "layers": cfg.crit_layers, "degree": opts.degree, "quadrature": opts.quadrature,
                          "kappa": opts.kappa}, "model": "3d", "s0": cfg.s0, "s": cfg.s, "bracket": bracket,
-               "converged": True, "states": states,
+               "converged": _certified(states), "states": states,
                "consistent": bool(states and states[0]["stable"] and not states[-1]["stable"]),
                "wall_time_s": {"total": time.perf_counter() - t0}}
     write_summary(folder, summary, comm=comm)
@@ -442,7 +450,7 @@ def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, co
     out = _bisect(evaluate, lo, hi, cfg.crit_rtol, lambda s: print0(s, comm=comm))
     summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "nx": nx, "ny": ny, "degree": 2},
                "model": model, "s0": cfg.s0, "s": cfg.s, "dofs": {"y": P.dofs()["y"]},
-               "converged": True, "bracket_found": out["bracket"] is not None, "critical": out, "states": rec,
+               "converged": _certified(rec), "bracket_found": out["bracket"] is not None, "critical": out, "states": rec,
                "wall_time_s": {"total": time.perf_counter() - t0}}
     write_summary(folder, summary, comm=comm)
     P.destroy()
