@@ -49,7 +49,7 @@ def main() -> None:
             out["penalty"].append({"curvature": curv, "sigma": sig, **{k: r[k] for k in (
                 "energy_error_rel", "H2", "H1", "L2", "outer_loops", "newton_iterations", "stable", "energy")}})
     if not a.skip_al:
-        print(f"\n# AL table: kappa relative to 2h; 'penalty' = one loop with lambda = 0")
+        print("\n# AL table: kappa relative to 2h; 'penalty' = one loop with lambda = 0")
         print(f"{'method':>8} {'kappa':>8} {'outer':>5} {'Newton':>6} {'max|PQ g|':>10} {'|g|_L2':>10} {'energy err':>11}")
         # "AL": multiplier updates until the constraint holds; "penalty": λ = 0 and no update (one
         # outer loop, constraint not driven to zero); the lag tolerance is kept, so loops continue

@@ -154,9 +154,9 @@ def report() -> None:
     if not rows:
         print("no results yet")
         return
-    print(f"segment [0, L]x[0, 1], s0 = 1/2 -> s = 1; R_vert: fit through the mesh vertices, R_grid: fixed "
-          f"61x21 grid, R_core: grid points with x in [0.5, L-0.5], y in [0.2, 0.8]; ratios to the finest run of the model "
-          f"and discretisation (most dofs, any start)")
+    print("segment [0, L]x[0, 1], s0 = 1/2 -> s = 1; R_vert: fit through the mesh vertices, R_grid: fixed "
+          "61x21 grid, R_core: grid points with x in [0.5, L-0.5], y in [0.2, 0.8]; ratios to the finest run of the model "
+          "and discretisation (most dofs, any start)")
     for r in rows:
         r["config"] = {**DEFAULTS, **r["config"]}
     key = lambda r: (r["config"]["model"], r["config"]["L"], r["config"]["h"], r["config"]["start"],  # noqa: E731
