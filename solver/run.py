@@ -136,21 +136,51 @@ def ribbon_cells(sc: Scene, length: float, size: float | None = None) -> tuple[i
     return 2 * max(1, round(length * ny / (2 * d.width))), ny
 
 
+def grading(sc: Scene, size: float) -> dict:
+    """The mesh builders' grading keywords for ``domain.edge_size``: the size grows linearly from the
+    edge size at the free edges (and a defect's hole) to ``size`` over ``domain.grading_length`` (None:
+    10 edge sizes). Structured rectangles get graded grid lines (``meshes.graded_levels``), every gmsh
+    mesh a size field of the distance to the boundary. {} for a uniform mesh."""
+    from nemablend import meshes
+
+    d = sc.domain
+    if d.edge_size is None or d.edge_size >= size:
+        return {}
+    e, g = d.edge_size, d.grading_length or 10 * d.edge_size
+    if d.kind in ("ribbon", "rectangle"):
+        L, W = domain_length(sc), d.width
+        if d.mesh == "structured":
+            return {"x_levels": meshes.graded_levels(L, size, e, g), "y_levels": meshes.graded_levels(W, size, e, g)}
+        return {"size_field": lambda x, y: min(size, e + (size - e) * max(min(x, L - x, y, W - y), 0.0) / g)}
+    inner = d.inner_radius if d.kind == "annulus" else 0.0
+    if sc.director.kind == "defect" and sc.director.core == "hole":
+        inner = max(inner, sc.director.core_radius)
+
+    def field(x, y):  # disks and annuli are centred at the origin
+        r = math.hypot(x, y)
+        dist = d.radius - r if inner <= 0 else min(d.radius - r, r - inner)
+        return min(size, e + (size - e) * max(dist, 0.0) / g)
+
+    return {"size_field": field}
+
+
 def triangulation(sc: Scene, comm, size: float):
-    """The triangulation of S (rank 0) for every domain but the structured 2D ribbon/rectangle."""
+    """The triangulation of S (rank 0) for every domain but the structured 2D ribbon/rectangle without
+    grading (:func:`mesh_2d`); graded by ``domain.edge_size`` (:func:`grading`)."""
     from nemablend import meshes
 
     d, m = sc.domain, sc.director
+    kw = grading(sc, size)
     if d.kind in ("ribbon", "rectangle"):
-        return meshes.rectangle_triangulation(domain_length(sc), d.width, size, d.mesh, comm=comm)
+        return meshes.rectangle_triangulation(domain_length(sc), d.width, size, d.mesh, comm=comm, **kw)
     if d.kind == "file":
         return meshes.read_triangulation(d.path, comm=comm)
     inner = d.inner_radius if d.kind == "annulus" else 0.0
     if m.kind == "defect" and m.core == "hole":
         inner = max(inner, m.core_radius)
     if inner > 0:
-        return meshes.annulus_triangulation(d.radius, inner, size, comm=comm, symmetry=d.symmetry or 0)
-    return meshes.disk_triangulation(d.radius, size, comm=comm, symmetry=d.symmetry or 0)
+        return meshes.annulus_triangulation(d.radius, inner, size, comm=comm, symmetry=d.symmetry or 0, **kw)
+    return meshes.disk_triangulation(d.radius, size, comm=comm, symmetry=d.symmetry or 0, **kw)
 
 
 def mesh_2d(sc: Scene, comm, size: float | None = None) -> tuple[Any, dict]:
@@ -158,7 +188,7 @@ def mesh_2d(sc: Scene, comm, size: float | None = None) -> tuple[Any, dict]:
     from nemablend import meshes
 
     d = sc.domain
-    if d.kind in ("ribbon", "rectangle") and d.mesh == "structured":
+    if d.kind in ("ribbon", "rectangle") and d.mesh == "structured" and d.edge_size is None:
         L = domain_length(sc)
         nx, ny = ribbon_cells(sc, L, size)
         from nemablend.meshes.structured import rectangle_cells_2d
@@ -708,7 +738,7 @@ def resolve(sc: Scene) -> Scene:
         d.size = d.size or default_size(r)
         if _start_kind(r) == "lift2d":
             q.size2d = q.size2d or 0.07
-    elif d.kind in ("ribbon", "rectangle") and d.mesh == "structured":
+    elif d.kind in ("ribbon", "rectangle") and d.mesh == "structured" and d.edge_size is None:
         d.cells = list(ribbon_cells(r, domain_length(r)))
     else:
         d.size = d.size or default_size(r)

@@ -59,6 +59,8 @@ class Domain:
     cells: list | None = None  #: ribbon/rectangle, 2D models: structured [nx, ny] cells (overrides size)
     mesh: str = "structured"  #: ribbon/rectangle: "structured" or "gmsh"
     symmetry: int | None = None  #: disk/annulus: n >= 2 for a D_n-invariant mesh (a sector reflected and rotated); None: none
+    edge_size: float | None = None  #: grading: the element size at the free edges (and a hole), growing linearly to size; None: uniform
+    grading_length: float | None = None  #: grading: the distance from the edges over which the size grows (None: 10·edge_size)
 
 
 @dataclasses.dataclass
@@ -191,7 +193,8 @@ class Scene:
 
 #: (section, key, default) of the keys added after the first studies were computed: the default is
 #: what every solve did before the key existed
-LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None), ("solver", "atol", None))
+LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None), ("solver", "atol", None),
+              ("domain", "edge_size", None), ("domain", "grading_length", None))
 #: (section, default) of the sections added later, dropped from the hash at their defaults
 LATER_SECTIONS = (("support", {"kind": "free"}),)
 
@@ -340,6 +343,19 @@ def validate(sc: Scene) -> Scene:
         if d.kind == "ribbon" and d.cells[0] % 2:
             _fail("domain.cells", d.cells, "nx must be even on the ribbon (the support uses the vertex column x = ℓ/2)")
     _choice("domain.mesh", d.mesh, ("structured", "gmsh"))
+    d.edge_size = _number("domain.edge_size", d.edge_size, positive=True, optional=True)
+    d.grading_length = _number("domain.grading_length", d.grading_length, positive=True, optional=True)
+    if d.grading_length is not None and d.edge_size is None:
+        _fail("domain.grading_length", d.grading_length, "grades the mesh from domain.edge_size: give that too")
+    if d.edge_size is not None:
+        if d.kind == "file":
+            _fail("domain.edge_size", d.edge_size, "a mesh file is used as it is (grade it when you make it)")
+        if d.cells is not None:
+            _fail("domain.edge_size", d.edge_size, "grades a mesh sized by domain.size, not structured domain.cells")
+        if d.size is not None and d.edge_size > d.size:
+            _fail("domain.edge_size", d.edge_size, f"must not exceed domain.size ({d.size:g})")
+        if _extent(sc) / d.edge_size > 4000:
+            _fail("domain.edge_size", d.edge_size, "gives more than 4000 edge cells across the domain; refine less")
     d.symmetry = _integer("domain.symmetry", d.symmetry, minimum=2, optional=True)
     if d.symmetry is not None and (d.symmetry > 12 or d.kind not in ("disk", "annulus")):
         _fail("domain.symmetry", d.symmetry, "a D_n-invariant mesh is made for disk and annulus domains, 2 <= n <= 12")
