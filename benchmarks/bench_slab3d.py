@@ -21,7 +21,6 @@ import argparse
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,33 +48,42 @@ SUITES["p3"] = ([{**_P3, "size": s} for s in (0.2, 0.14, 0.1)]
                    {**_P3, "size": 0.14, "kappa": 300.0}, {**_P3, "size": 0.14, "start": "sphere"}])
 
 
+def scene_of(c: dict):
+    """The scene of one configuration: the ribbon segment [0, L]×[0, 1] in 3D, solved by the one path."""
+    from nemablend.solver import scene as scn
+
+    if not int(c["mirror"]):
+        raise SystemExit("mirror=0 (prism splits not mirrored below the mid-plane) was measured with the problem API "
+                         "before the scene path (records in slab3d_bench.jsonl); scenes always mirror the splits")
+    sets = [f"h={c['h']}", f"domain.length={float(c['L'])}", f"domain.size={float(c['size'])}",
+            f"discretisation.layers={int(c['layers'])}", f"discretisation.degree={int(c['degree'])}",
+            f"discretisation.quadrature={int(c['q'])}", f"discretisation.incompressibility={c['inc']}",
+            f"discretisation.kappa={float(c['kappa'])}", f"discretisation.size2d={float(c['size2d'])}",
+            f"start.kind={c['start']}", "model=3d", "solver.verbose=false", "output.fields=false", "output.png=false"]
+    return scn.load("ribbon-segment", sets)
+
+
 def run_one(cfg: dict) -> dict:
-    """Solve one configuration (in this process) and return its record."""
+    """Solve one configuration (in this process, ``solver.run.solve``) and return its record."""
     from mpi4py import MPI
 
     from nemablend.forms import SphereRibbon
-    from nemablend.solver.slab3d import SlabOptions, ribbon_problem
-    from nemablend.solver.lift import solve_ribbon
+    from nemablend.solver import run
 
     c = {**DEFAULTS, **cfg}
-    t0 = time.perf_counter()
-    opts = SlabOptions(h=c["h"], degree=int(c["degree"]), quadrature=int(c["q"]), incompressibility=c["inc"],
-                       kappa=float(c["kappa"]), verbose=False, prefix="bench_")
-    prob = ribbon_problem(float(c["L"]), float(c["size"]), int(c["layers"]), opts, mirror=bool(int(c["mirror"])))
-    t_setup = time.perf_counter() - t0
-    run = solve_ribbon(prob, c["start"], lift2d_size=float(c["size2d"]))
-    d, _, _ = prob.diagnostics(ribbon_ends=(0.0, float(c["L"])))
+    s = run.solve(scene_of(c)).summary  # no output folder: the record is the benchmark's
     rib = SphereRibbon(0.5, 1.0, model="free-thickness")
-    rec = {"config": c, "dofs": d["dofs"], "ranks": MPI.COMM_WORLD.size, "setup_s": t_setup,
-           "solve_s": run["wall_time_solve"], "newton_iterations": run["newton_iterations"],
-           "newton_iterations_per_step": run["newton_iterations_per_step"],
-           "al_outer": run["al_outer_iterations"], "stable": run["stable"],
-           "energy": d["energy"]["total"], "radius": d["midsurface"]["sphere_radius"],
-           "sphere_rms": d["midsurface"]["sphere_rms"], "end_gap": d["midsurface"]["end_gap"],
-           "constraint_centroid_max": d["constraint_residual"]["centroid_max"],
-           "detF_L2": d["constraint_residual"]["L2"], "detF_range": [d["det_F"]["pointwise_min"], d["det_F"]["pointwise_max"]],
-           "R_h0_free_thickness": rib.R, "timings": prob.newton.timings}
-    prob.destroy()
+    w, mid = s["wall_time_s"], s["midsurface"]
+    its = s["newton_iterations"]
+    rec = {"config": c, "dofs": s["dofs"], "ranks": MPI.COMM_WORLD.size, "setup_s": w.get("setup", 0.0) + w.get("mesh", 0.0),
+           "solve_s": w.get("solve"), "newton_iterations": its["total"],
+           "newton_iterations_per_step": [st["newton_iterations"] for st in its["per_step"]],
+           "al_outer": s.get("al_outer_iterations"), "stable": s["stable"], "converged": s["converged"],
+           "energy": s["energy"]["total"], "radius": mid.get("sphere_radius"),
+           "sphere_rms": mid.get("sphere_rms"), "end_gap": mid.get("end_gap"),
+           "constraint_centroid_max": s["constraint_residual"]["max"],
+           "detF_L2": s["constraint_residual"]["L2"], "detF_range": [s["det_F"]["pointwise_min"], s["det_F"]["pointwise_max"]],
+           "R_h0_free_thickness": rib.R, "timings": {k: w.get(k) for k in ("assemble", "factor_solve", "line_search")}}
     return rec
 
 

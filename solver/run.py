@@ -315,6 +315,7 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
     area = sc.model == "3d-area"  # the paper's hypothesis det C_mid = 1 on the mid-surface as well
     opts = (AreaSlabOptions if area else SlabOptions)(s0=sc.s0, s=sc.s if sc.uniform_activation else sc.s0, h=sc.h, degree=q.degree or 3,
                        kappa=q.kappa, quadrature=q.quadrature, verbose=sc.solver.verbose,
+                       **({"incompressibility": q.incompressibility} if not area else {}),
                        newton_max_it=min(sc.solver.max_it, 300) if sc.solver.max_it else 300, prefix=prefix,
                        held_ends=sc.support.kind == "ends", **kw)
     t0 = time.perf_counter()

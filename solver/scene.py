@@ -85,6 +85,7 @@ class Discretisation:
     quadrature: int | None = None  #: quadrature degree (None: the measured defaults)
     layers: int = 1  #: 3D: layers through the thickness
     kappa: float = 1000.0  #: 3D: augmented-Lagrangian penalty of det F = 1
+    incompressibility: str = "al"  #: 3D: "al" (det F = 1 exactly, the default) or "penalty" (½κ(J − 1)² alone: the quasi-incompressible baseline, an O(1/κ) error)
     size2d: float | None = None  #: 3D lift2d start: in-plane size of the 2D solve (None: 0.07 on the ribbon)
 
 
@@ -194,7 +195,8 @@ class Scene:
 #: (section, key, default) of the keys added after the first studies were computed: the default is
 #: what every solve did before the key existed
 LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None), ("solver", "atol", None),
-              ("domain", "edge_size", None), ("domain", "grading_length", None))
+              ("domain", "edge_size", None), ("domain", "grading_length", None),
+              ("discretisation", "incompressibility", "al"))
 #: (section, default) of the sections added later, dropped from the hash at their defaults
 LATER_SECTIONS = (("support", {"kind": "free"}),)
 
@@ -409,6 +411,9 @@ def validate(sc: Scene) -> Scene:
     if q.layers > 16:
         _fail("discretisation.layers", q.layers, "must be at most 16")
     q.kappa = _number("discretisation.kappa", q.kappa, positive=True)
+    _choice("discretisation.incompressibility", q.incompressibility, ("al", "penalty"))
+    if q.incompressibility != "al" and sc.model != "3d":
+        _fail("discretisation.incompressibility", q.incompressibility, "the penalty baseline is an option of model 3d")
     q.size2d = _number("discretisation.size2d", q.size2d, positive=True, optional=True)
     v = sc.solver
     v.max_it = _integer("solver.max_it", v.max_it, minimum=1)

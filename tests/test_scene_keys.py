@@ -1,5 +1,7 @@
-"""Graded scene meshes (``domain.edge_size``, ``domain.grading_length``): the mesh follows the rule, the
-keys are validated first, and grading buys accuracy where a thin sheet needs it (its free edges).
+"""Scene keys of the mesh and the discretisation: graded meshes (``domain.edge_size``, ``domain.grading_length``)
+and the penalty incompressibility baseline of the slab (``discretisation.incompressibility``). The mesh
+follows the grading rule, the keys are validated first, and grading buys accuracy where a thin sheet
+needs it (its free edges).
 
 The rule: the element size grows linearly from ``edge_size`` at the free edges (and a defect's hole) to
 ``size`` at the distance ``grading_length``. Structured ribbons and rectangles get graded grid lines,
@@ -91,3 +93,26 @@ def test_grading_buys_the_edge_layer(tmp_path):
     assert E["coarse"] > E["fine"]
     assert 0.7 < gain <= 1.05, (gain, E, dofs)
     assert dofs["graded"] < dofs["fine"], dofs
+
+
+def test_penalty_incompressibility_converges_like_one_over_kappa():
+    """``discretisation.incompressibility = "penalty"`` (3D): ½κ(J − 1)² alone, no multiplier. Its energy
+    lies below the exact (AL) one and the gap is O(1/κ): with the pressure p ≈ 2ρ^(−1/3) the penalty
+    state has J − 1 ≈ p/κ and an energy lower by ≈ p²V/(2κ), so raising κ tenfold cuts the gap tenfold
+    (the repository's records at size 0.1: gaps 1.98e-4 and 1.98e-5, ratio 10.0). Here: a coarse P2 slab
+    on a 1 × 1 segment; the ratio within 10 % of 10. Refused for the 2D models."""
+    from nemablend.solver import run
+
+    base = ["domain.length=1.0", "model=3d", "domain.size=0.34", "discretisation.degree=2", "start.kind=sphere",
+            "solver.verbose=false", "output.fields=false", "output.png=false"]
+    E = {}
+    for name, sets in (("al", []), ("p3", ["discretisation.incompressibility=penalty", "discretisation.kappa=1000"]),
+                       ("p4", ["discretisation.incompressibility=penalty", "discretisation.kappa=10000"])):
+        s = run.solve(scn.load("ribbon-segment", base + sets)).summary
+        assert s["converged"], (name, s["failure"])
+        E[name] = s["energy"]["total"]
+    g3, g4 = E["al"] - E["p3"], E["al"] - E["p4"]
+    assert g3 > 0 and g4 > 0, E
+    assert g3 / g4 == pytest.approx(10.0, rel=0.1), (g3, g4, E)
+    with pytest.raises(scn.SceneError, match=r"discretisation\.incompressibility"):
+        scn.validate(scn.load("ribbon-segment", ["discretisation.incompressibility=penalty"]))
