@@ -1,5 +1,6 @@
-"""The ribbon drivers of the studies and benchmarks that join the 2D and the 3D problems: the 2D sheet
-solved on a ribbon segment to start (``lift2d``) or to certify a 3D slab. The problem modules
+"""The ribbon drivers of the 3D benchmarks that join the 2D and the 3D problems: the 2D sheet solved on a
+ribbon segment to start (``lift2d``) or to certify a 3D slab (the studies, the demos and the CLI solve
+scenes through ``solver.run``). The problem modules
 (``solver.sheet2d``, ``solver.slab3d``, ``solver.slab3d_area``) do not import each other; what uses
 both lives here and in the scene path (``solver.run``, whose ``lift2d`` start solves the scene's own 2D
 sheet through the same path).
