@@ -35,7 +35,14 @@ multi-rank run that differs from its rank-1 run: must be zero). Printed as table
 region; written to ``benchmarks/results/stress/``. ``--quick`` is the CI-sized subset
 (tests/test_stress.py).
 
-    nice -n 10 .venv/bookworm/bin/python benchmarks/bench_stress.py [--quick | --wide]
+    nice -n 10 .venv/bookworm/bin/python benchmarks/bench_stress.py [--quick | --wide | --thin] [--budget S]
+        [--last N] [--skip-done RAW.json ...] [--pending] [--out DIR]
+    .venv/bookworm/bin/python benchmarks/bench_stress.py --merge RAW.json ...
+
+``--skip-done`` runs only what the given result files did not run (a run's identity: its family,
+scene, resolved model, s₀, s, h, step, start, seed, mesh and ranks), so a sweep cut by ``--budget``
+is completed without re-running it; ``--pending`` lists those runs. ``--thin`` is the grid of h below
+``FULL``'s (the 3D slab to h = 0.001, the 2D models at h = 0.005).
 """
 from __future__ import annotations
 
@@ -95,6 +102,16 @@ FULL = [block("ribbon-3d", "ribbon-segment", models=["3d"], actuations=[(0.5, 1.
               steps=[0.125, 1.0], meshes=COARSE_2D)]
 #: the larger grid (h down to 0.005, both starts: hours here): ``--wide``
 WIDE = [*FULL[:-1], {**FULL[-1], "hs": [0.2, 0.05, 0.02, 0.01, 0.005], "starts": ["auto", "flat"]}]
+#: h below the FULL grid's (``--thin``): the 3D slab (the coarse P2 segment, flat and default starts) down to
+#: h = 0.001, and both 2D models at h = 0.005 on the coarse mesh (four actuations: cooling, a tight zone,
+#: heating, heating near -1) and on the default mesh (the zone-following one) for the default actuation
+THIN = [block("ribbon-3d-thin", "ribbon-segment", models=["3d"], actuations=[(0.5, 1.0), (-0.5, 0.5), (0.5, 0.2), (1.0, 0.5)],
+              hs=[0.02, 0.01, 0.005, 0.001], starts=["flat", "auto"], meshes=SLAB),
+        block("ribbon-2d-thin", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0), (-0.5, 0.5), (0.5, 0.2), (0.0, -0.9)],
+              hs=[0.005], meshes=COARSE_2D),
+        block("ribbon-2d-thin", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0)], hs=[0.005])]
+#: what names a run (a row's identity: the scene's resolved model, s0, s, h, and the sweep's entries)
+RUN_KEYS = ("family", "scene", "model", "s0", "s", "h", "step", "start", "seed", "mesh", "ranks")
 FAILURE_CLASSES = (("line search", "line search"), ("shift", "shift limit"), ("no convergence", "iteration limit"),
                    ("initial energy", "non-finite energy"), ("nan", "non-finite energy"), ("inf", "non-finite energy"),
                    ("det f", "det F <= 0"), ("inverted", "det F <= 0"), ("outer loop", "constraint"),
@@ -182,14 +199,13 @@ def _solve_mpi(scene: str, sets: list[str], ranks: int) -> dict:
             raise RuntimeError(f"rc {p.returncode}, no summary: {(p.stderr + p.stdout).strip()[-300:]}") from None
 
 
-def sweep(grid: list[dict], comm=MPI.COMM_WORLD, log=print, budget_s: float | None = None) -> list[dict]:
-    """Run every block of ``grid`` (:func:`block`) and return one row per run (``budget_s``: after that
-    much wall time the remaining runs are listed as ``skipped``, not started)."""
-    from nemablend.solver import scene as scn
-    from nemablend.solver.run import solve
+def run_key(row: dict) -> tuple:
+    """A run's identity (:data:`RUN_KEYS`; floats to 12 digits, so a value read back from JSON matches)."""
+    return tuple(round(v, 12) if isinstance(v, float) else v for v in (row.get(k) for k in RUN_KEYS))
 
-    rows: list[dict] = []
-    t_start = time.perf_counter()
+
+def runs(grid: list[dict]):
+    """Every run of ``grid`` in order: (its block, its row with the grid's entries, its ``--set`` list)."""
     for b in grid:
         for model, (s0, s), h, step, start, seed, (mesh, msets), ranks in itertools.product(
                 b["models"], b["actuations"], b["hs"], b["steps"], b["starts"], b["seeds"], b["meshes"].items(), b["ranks"]):
@@ -199,48 +215,101 @@ def sweep(grid: list[dict], comm=MPI.COMM_WORLD, log=print, budget_s: float | No
                      "output.png=false"]
             row = {"family": b["family"], "scene": b["scene"], "model": model, "s0": s0, "s": s, "h": h, "step": step,
                    "start": start, "seed": seed, "mesh": mesh, "ranks": ranks}
-            t0 = time.perf_counter()
-            if budget_s is not None and t0 - t_start > budget_s:
-                row.update(outcome="skipped", region=region(row), wall_s=0.0)
-                rows.append(row)
-                continue
-            try:
-                sc = scn.load(b["scene"], sets)
-                row.update(model=sc.model, s0=sc.s0, s=sc.s, h=sc.h)
-                out = solve(sc, comm=comm).summary if ranks == 1 else _solve_mpi(b["scene"], sets, ranks)
-            except scn.SceneError as err:
-                row.update(outcome="refused", reason=str(err))
-            except Exception as err:  # noqa: BLE001 - a crash is an outcome of the sweep (and a bug to fix)
-                row.update(outcome="crashed", reason=f"{type(err).__name__}: {err}"[:300])
-            else:
-                row.update(newton_iterations=out["newton_iterations"]["total"], energy=(out["energy"] or {}).get("total"),
-                           flat=out["flat"], dofs=out["dofs"])
-                if not out["converged"]:
-                    row.update(outcome=f"failed: {classify_failure(out['failure']['reason'])}",
-                               reason=out["failure"]["reason"][:200], step_failed=out["failure"]["step"])
-                else:
-                    bad = checks(out, sc)
-                    row.update(outcome="wrong" if bad else ("stable" if out["stable"] else "unstable"),
-                               problems=bad, above_zone=above_zone(out, sc), recheck=out["recheck"],
-                               lower_bound=lower_bound(out, sc))
-                    if sc.is3d:
-                        row["det_F_min"] = (out.get("det_F") or {}).get("pointwise_min")
-            row["region"] = region(row)
-            if ranks > 1:  # the same run on one rank (the product puts it first): same outcome, same energy
-                ref = next((r for r in rows if r["ranks"] == 1 and all(r[k] == row[k] for k in
-                            ("family", "scene", "model", "s0", "s", "h", "step", "start", "seed", "mesh"))), None)
-                same = ref is not None and ref["outcome"] == row["outcome"] and (
-                    ref.get("energy") is None and row.get("energy") is None
-                    or abs(ref["energy"] - row["energy"]) <= 1e-8 * abs(ref["energy"]))
-                row["rank1_energy"] = ref.get("energy") if ref else None
-                if not same and row["outcome"] in ("stable", "unstable"):
-                    row.setdefault("problems", []).append(f"differs from the rank-1 run: {ref and ref['outcome']}, "
-                                                          f"{ref and ref.get('energy')}")
-                    row["outcome"] = "wrong"
-                row["same_as_rank1"] = same
-            row["wall_s"] = round(time.perf_counter() - t0, 2)
+            yield b, row, sets
+
+
+def resolved(b: dict, row: dict, sets: list[str]) -> dict:
+    """The row with the scene's own model, s0, s and h where the grid left them to the scene (unchanged
+    when the scene does not load: that run is then never 'done')."""
+    from nemablend.solver import scene as scn
+
+    try:
+        sc = scn.load(b["scene"], sets)
+    except Exception:  # noqa: BLE001 - the sweep itself reports the refusal
+        return row
+    return {**row, "model": sc.model, "s0": sc.s0, "s": sc.s, "h": sc.h}
+
+
+def done_rows(paths: list[str]) -> list[dict]:
+    """The rows of stored result files that ran (every outcome but ``skipped``)."""
+    return [r for f in paths for r in json.loads(Path(f).read_text())["rows"] if r["outcome"] != "skipped"]
+
+
+def pending_keys(grid: list[dict], done: list[dict]) -> set[tuple]:
+    """The identities of the runs of ``grid`` to run given the ``done`` rows: those not done, and the
+    rank-1 run of every multi-rank run not done (its reference must come from the same code: a stored
+    rank-1 row may predate a solver change)."""
+    have = {run_key(r) for r in done}
+    keys = [run_key(resolved(b, row, sets)) for b, row, sets in runs(grid)]
+    todo = {k for k in keys if k not in have}
+    multi = {k[:-1] for k in todo if k[-1] > 1}
+    return todo | {k for k in keys if k[-1] == 1 and k[:-1] in multi}
+
+
+def pending(grid: list[dict], done: list[dict]) -> list[dict]:
+    """The rows of the runs of ``grid`` that a sweep with these ``done`` rows runs (:func:`pending_keys`)."""
+    todo = pending_keys(grid, done)
+    return [{**row, **resolved(b, row, sets)} for b, row, sets in runs(grid) if run_key(resolved(b, row, sets)) in todo]
+
+
+def sweep(grid: list[dict], comm=MPI.COMM_WORLD, log=print, budget_s: float | None = None,
+          done: list[dict] | None = None) -> list[dict]:
+    """Run every block of ``grid`` (:func:`block`) and return one row per run (``budget_s``: after that
+    much wall time the remaining runs are listed as ``skipped``, not started; ``done``: rows of earlier
+    runs, whose identities are not run again except the rank-1 runs of multi-rank runs not done:
+    :func:`pending_keys`)."""
+    from nemablend.solver import scene as scn
+    from nemablend.solver.run import solve
+
+    todo = pending_keys(grid, done) if done else None
+    rows: list[dict] = []
+    t_start = time.perf_counter()
+    for b, row, sets in runs(grid):
+        ranks = row["ranks"]
+        if todo is not None and run_key(resolved(b, row, sets)) not in todo:
+            continue
+        t0 = time.perf_counter()
+        if budget_s is not None and t0 - t_start > budget_s:
+            row.update(outcome="skipped", region=region(row), wall_s=0.0)
             rows.append(row)
-            log(json.dumps(row, default=str))
+            continue
+        try:
+            sc = scn.load(b["scene"], sets)
+            row.update(model=sc.model, s0=sc.s0, s=sc.s, h=sc.h)
+            out = solve(sc, comm=comm).summary if ranks == 1 else _solve_mpi(b["scene"], sets, ranks)
+        except scn.SceneError as err:
+            row.update(outcome="refused", reason=str(err))
+        except Exception as err:  # noqa: BLE001 - a crash is an outcome of the sweep (and a bug to fix)
+            row.update(outcome="crashed", reason=f"{type(err).__name__}: {err}"[:300])
+        else:
+            row.update(newton_iterations=out["newton_iterations"]["total"], energy=(out["energy"] or {}).get("total"),
+                       flat=out["flat"], dofs=out["dofs"])
+            if not out["converged"]:
+                row.update(outcome=f"failed: {classify_failure(out['failure']['reason'])}",
+                           reason=out["failure"]["reason"][:200], step_failed=out["failure"]["step"])
+            else:
+                bad = checks(out, sc)
+                row.update(outcome="wrong" if bad else ("stable" if out["stable"] else "unstable"),
+                           problems=bad, above_zone=above_zone(out, sc), recheck=out["recheck"],
+                           lower_bound=lower_bound(out, sc))
+                if sc.is3d:
+                    row["det_F_min"] = (out.get("det_F") or {}).get("pointwise_min")
+        row["region"] = region(row)
+        if ranks > 1:  # the same run on one rank (the product puts it first): same outcome, same energy
+            ref = next((r for r in rows if r["ranks"] == 1
+                        and run_key(r)[:-1] == run_key(row)[:-1]), None)
+            same = ref is not None and ref["outcome"] == row["outcome"] and (
+                ref.get("energy") is None and row.get("energy") is None
+                or abs(ref["energy"] - row["energy"]) <= 1e-8 * abs(ref["energy"]))
+            row["rank1_energy"] = ref.get("energy") if ref else None
+            if not same and row["outcome"] in ("stable", "unstable"):
+                row.setdefault("problems", []).append(f"differs from the rank-1 run: {ref and ref['outcome']}, "
+                                                      f"{ref and ref.get('energy')}")
+                row["outcome"] = "wrong"
+            row["same_as_rank1"] = same
+        row["wall_s"] = round(time.perf_counter() - t0, 2)
+        rows.append(row)
+        log(json.dumps(row, default=str))
     return rows
 
 
@@ -279,20 +348,38 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+def _commit() -> str | None:
+    """The checkout's commit (``+dirty`` with uncommitted changes): which code a result file ran."""
+    try:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (head + ("+dirty" if dirty else "")) or None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="the CI-sized subset")
     ap.add_argument("--wide", action="store_true", help="the larger grid (hours)")
+    ap.add_argument("--thin", action="store_true", help="the grid of h below FULL's (3D to 0.001, 2D at 0.005)")
+    ap.add_argument("--skip-done", nargs="+", default=None, metavar="RAW",
+                    help="do not run what these result .json files ran (their rows are the rank-1 references)")
+    ap.add_argument("--family", default=None, help="only the grid's blocks of this family")
+    ap.add_argument("--scene", default=None, help="only the grid's blocks of this scene")
+    ap.add_argument("--pending", action="store_true", help="no runs: list the runs of the grid not yet done")
     ap.add_argument("--budget", type=float, default=None, help="wall seconds after which no run is started")
     ap.add_argument("--last", type=int, default=None, help="only the last N blocks of the grid (a second process)")
     ap.add_argument("--merge", nargs="+", default=None, help="no runs: the table of these result .json files together")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "stress"))
     a = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
-    grid = QUICK if a.quick else (WIDE if a.wide else FULL)
-    tag = "quick" if a.quick else ("wide" if a.wide else "full")
-    if a.merge:  # the rows that ran (skipped ones are left to the other files)
-        rows = [r for f in a.merge for r in json.loads(Path(f).read_text())["rows"] if r["outcome"] != "skipped"]
+    grid = QUICK if a.quick else (WIDE if a.wide else (THIN if a.thin else FULL))
+    tag = "quick" if a.quick else ("wide" if a.wide else ("thin" if a.thin else "full"))
+    if a.merge:  # the rows that ran (skipped ones are left to the other files; a run in two files counts once)
+        rows = list({run_key(r): r for r in done_rows(a.merge)}.values())
         text = table(rows)
         print(text)
         Path(a.out).mkdir(parents=True, exist_ok=True)
@@ -301,14 +388,29 @@ def main(argv=None) -> int:
         return 0
     if a.last:
         grid, tag = grid[-a.last:], f"{tag}-last{a.last}"
-    rows = sweep(grid, comm,
-                 log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None), budget_s=a.budget)
+    if a.family or a.scene:
+        grid = [b for b in grid if a.family in (None, b["family"]) and a.scene in (None, b["scene"])]
+        tag += "".join(f"-{v}" for v in (a.family, a.scene) if v)
+    done = done_rows(a.skip_done) if a.skip_done else []
+    if a.skip_done:
+        tag += "-rest"
+    if a.pending:
+        todo = pending(grid, done)
+        for row in todo:
+            print(json.dumps(row))
+        have = {run_key(r) for r in done}
+        print(f"{len(todo)} of {sum(1 for _ in runs(grid))} runs to run: {sum(run_key(r) not in have for r in todo)} not done, "
+              f"{sum(run_key(r) in have for r in todo)} done rank-1 references re-run")
+        return 0
+    rows = sweep(grid, comm, log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None),
+                 budget_s=a.budget, done=done)
     if comm.rank == 0:
         text = table(rows)
         print(text)
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / f"{tag}.json").write_text(json.dumps({"ranks": comm.size, "rows": rows}, indent=1, default=str) + "\n")
+        (out / f"{tag}.json").write_text(json.dumps({"ranks": comm.size, "commit": _commit(), "argv": sys.argv[1:], "rows": rows},
+                                                    indent=1, default=str) + "\n")
         (out / f"{tag}.md").write_text(f"# stress sweep ({tag}, {comm.size} rank(s))\n\n" + text)
     return 0 if not any(r["outcome"] in ("wrong", "crashed") for r in rows) else 1
 
