@@ -246,6 +246,22 @@ def pending_keys(grid: list[dict], done: list[dict]) -> set[tuple]:
     return todo | {k for k in keys if k[-1] == 1 and k[:-1] in multi}
 
 
+def reproduce(grid: list[dict], stored: list[dict], every: int, comm=MPI.COMM_WORLD, log=print) -> list[dict]:
+    """Re-run every ``every``-th stored rank-1 run of ``grid`` and compare: one row per run with the
+    stored and the new outcome and energy (a stored file stays valid if the code since gives the same)."""
+    by_key = {run_key(r): r for r in stored}
+    keys = [k for k in (run_key(resolved(b, row, sets)) for b, row, sets in runs(grid)) if k in by_key and k[-1] == 1]
+    rows = sweep(grid, comm, log=log, select=set(keys[::every]))
+    out = []
+    for r in rows:
+        old = by_key[run_key(r)]
+        e0, e1 = old.get("energy"), r.get("energy")
+        rel = abs(e1 - e0) / abs(e0) if e0 is not None and e1 is not None else None
+        out.append({**{k: r[k] for k in RUN_KEYS}, "outcome_stored": old["outcome"], "outcome": r["outcome"],
+                    "energy_stored": e0, "energy": e1, "rel_diff": rel, "wall_s": r["wall_s"]})
+    return out
+
+
 def pending(grid: list[dict], done: list[dict]) -> list[dict]:
     """The rows of the runs of ``grid`` that a sweep with these ``done`` rows runs (:func:`pending_keys`)."""
     todo = pending_keys(grid, done)
@@ -253,15 +269,17 @@ def pending(grid: list[dict], done: list[dict]) -> list[dict]:
 
 
 def sweep(grid: list[dict], comm=MPI.COMM_WORLD, log=print, budget_s: float | None = None,
-          done: list[dict] | None = None) -> list[dict]:
+          done: list[dict] | None = None, select: set[tuple] | None = None) -> list[dict]:
     """Run every block of ``grid`` (:func:`block`) and return one row per run (``budget_s``: after that
     much wall time the remaining runs are listed as ``skipped``, not started; ``done``: rows of earlier
     runs, whose identities are not run again except the rank-1 runs of multi-rank runs not done:
-    :func:`pending_keys`)."""
+    :func:`pending_keys`; ``select``: only the runs with these identities)."""
     from nemablend.solver import scene as scn
     from nemablend.solver.run import solve
 
     todo = pending_keys(grid, done) if done else None
+    if select is not None:
+        todo = select if todo is None else todo & select
     rows: list[dict] = []
     t_start = time.perf_counter()
     for b, row, sets in runs(grid):
@@ -369,6 +387,9 @@ def main(argv=None) -> int:
                     help="do not run what these result .json files ran (their rows are the rank-1 references)")
     ap.add_argument("--family", default=None, help="only the grid's blocks of this family")
     ap.add_argument("--scene", default=None, help="only the grid's blocks of this scene")
+    ap.add_argument("--reproduce", nargs="+", default=None, metavar="RAW",
+                    help="re-run every --every-th run these result files ran and compare outcome and energy")
+    ap.add_argument("--every", type=int, default=10, help="with --reproduce: the sampling step")
     ap.add_argument("--pending", action="store_true", help="no runs: list the runs of the grid not yet done")
     ap.add_argument("--budget", type=float, default=None, help="wall seconds after which no run is started")
     ap.add_argument("--last", type=int, default=None, help="only the last N blocks of the grid (a second process)")
@@ -394,6 +415,18 @@ def main(argv=None) -> int:
     done = done_rows(a.skip_done) if a.skip_done else []
     if a.skip_done:
         tag += "-rest"
+    if a.reproduce:
+        rep = reproduce(grid, done_rows(a.reproduce), a.every, comm,
+                        log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None))
+        if comm.rank == 0:
+            diffs = [r["rel_diff"] for r in rep if r["rel_diff"] is not None]
+            same = sum(r["outcome"] == r["outcome_stored"] for r in rep)
+            print(f"reproduced {len(rep)} stored runs: {same} with the stored outcome; largest relative energy "
+                  f"difference {max(diffs, default=float('nan')):.2e}")
+            Path(a.out).mkdir(parents=True, exist_ok=True)
+            (Path(a.out) / f"{tag}-reproduce.json").write_text(json.dumps(
+                {"commit": _commit(), "argv": sys.argv[1:], "rows": rep}, indent=1, default=str) + "\n")
+        return 0
     if a.pending:
         todo = pending(grid, done)
         for row in todo:
