@@ -10,7 +10,9 @@ The sweep is a list of blocks, each a grid (a product of its entries) over one s
 - ``ribbon-3d``: the 3D slab (P2, coarse, flat start), h ∈ {0.2, 0.1, 0.05}, cooling and heating;
 - ``disk``: the ``cone``, ``anticone`` and ``spiral`` scenes on a small mesh (size 0.3, hole 0.15);
 - ``ranks``: a subset re-run on 2 and 3 MPI ranks (``mpirun`` subprocesses of the CLI, ``--json``),
-  which must give the rank-1 run's outcome and energy to 1e-8.
+  which must give the rank-1 run's outcome and energy to 1e-8;
+- ``ribbon-3d-thin``, ``ribbon-2d-thin`` (the grid ``THIN``, ``--thin``): the slab at h from 0.02 to
+  0.001 (flat and default starts), the 2D models at h = 0.005 (coarse and default meshes), 0.002, 0.001.
 
 Each run is one solve with ``solver.recheck``: the final residual is re-assembled and the Hessian
 re-factorised, independently of the solve's bookkeeping. Checks on every converged run:
@@ -41,7 +43,10 @@ region; written to ``benchmarks/results/stress/``. ``--quick`` is the CI-sized s
 
 ``--skip-done`` runs only what the given result files did not run (a run's identity: its family,
 scene, resolved model, s₀, s, h, step, start, seed, mesh and ranks), so a sweep cut by ``--budget``
-is completed without re-running it; ``--pending`` lists those runs. ``--thin`` is the grid of h below
+is completed without re-running it; ``--pending`` lists those runs. ``--reproduce RAW ... --every K``
+re-runs a sample of stored runs (``--model``, ``--region`` select) and compares outcome and energy: a
+stored file stays valid while the code since gives the same; its rows supersede the stored ones in a
+``--merge`` listing it later (a run in several files counts once, the last file's). ``--thin`` is the grid of h below
 ``FULL``'s (the 3D slab to h = 0.001, the 2D models at h = 0.005).
 """
 from __future__ import annotations
@@ -104,12 +109,15 @@ FULL = [block("ribbon-3d", "ribbon-segment", models=["3d"], actuations=[(0.5, 1.
 WIDE = [*FULL[:-1], {**FULL[-1], "hs": [0.2, 0.05, 0.02, 0.01, 0.005], "starts": ["auto", "flat"]}]
 #: h below the FULL grid's (``--thin``): the 3D slab (the coarse P2 segment, flat and default starts) down to
 #: h = 0.001, and both 2D models at h = 0.005 on the coarse mesh (four actuations: cooling, a tight zone,
-#: heating, heating near -1) and on the default mesh (the zone-following one) for the default actuation
+#: heating, heating near -1) and on the default mesh (the zone-following one) for the default actuation,
+#: and at h = 0.002, 0.001 on the coarse mesh (cooling and heating): how thin each solver goes
 THIN = [block("ribbon-3d-thin", "ribbon-segment", models=["3d"], actuations=[(0.5, 1.0), (-0.5, 0.5), (0.5, 0.2), (1.0, 0.5)],
               hs=[0.02, 0.01, 0.005, 0.001], starts=["flat", "auto"], meshes=SLAB),
         block("ribbon-2d-thin", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0), (-0.5, 0.5), (0.5, 0.2), (0.0, -0.9)],
               hs=[0.005], meshes=COARSE_2D),
-        block("ribbon-2d-thin", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0)], hs=[0.005])]
+        block("ribbon-2d-thin", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0)], hs=[0.005]),
+        block("ribbon-2d-thin", "ribbon-segment", models=MODELS_2D, actuations=[(0.5, 1.0), (0.5, 0.2)], hs=[0.002, 0.001],
+              meshes=COARSE_2D)]
 #: what names a run (a row's identity: the scene's resolved model, s0, s, h, and the sweep's entries)
 RUN_KEYS = ("family", "scene", "model", "s0", "s", "h", "step", "start", "seed", "mesh", "ranks")
 FAILURE_CLASSES = (("line search", "line search"), ("shift", "shift limit"), ("no convergence", "iteration limit"),
@@ -246,20 +254,28 @@ def pending_keys(grid: list[dict], done: list[dict]) -> set[tuple]:
     return todo | {k for k in keys if k[-1] == 1 and k[:-1] in multi}
 
 
-def reproduce(grid: list[dict], stored: list[dict], every: int, comm=MPI.COMM_WORLD, log=print) -> list[dict]:
-    """Re-run every ``every``-th stored rank-1 run of ``grid`` and compare: one row per run with the
-    stored and the new outcome and energy (a stored file stays valid if the code since gives the same)."""
+def reproduce(grid: list[dict], stored: list[dict], every: int, comm=MPI.COMM_WORLD, log=print,
+              model: str | None = None, region_prefix: str | None = None, done: list[dict] | None = None,
+              budget_s: float | None = None) -> tuple[list[dict], list[dict]]:
+    """Re-run every ``every``-th stored run of ``grid`` (of ``model``, in a region starting with
+    ``region_prefix``; not those in ``done``; a multi-rank run with its rank-1 run) and compare: the new
+    rows, and one row per run with the stored and the new outcome and energy (a stored file stays valid
+    if the code since gives the same)."""
     by_key = {run_key(r): r for r in stored}
-    keys = [k for k in (run_key(resolved(b, row, sets)) for b, row, sets in runs(grid)) if k in by_key and k[-1] == 1]
-    rows = sweep(grid, comm, log=log, select=set(keys[::every]))
+    keys = [k for k in (run_key(resolved(b, row, sets)) for b, row, sets in runs(grid)) if k in by_key
+            and model in (None, k[2]) and by_key[k]["region"].startswith(region_prefix or "")][::every]
+    keys += [(*k[:-1], 1) for k in keys if k[-1] > 1]
+    rows = sweep(grid, comm, log=log, select=set(keys), done=done, budget_s=budget_s)
     out = []
     for r in rows:
-        old = by_key[run_key(r)]
+        old = by_key.get(run_key(r))
+        if old is None or r["outcome"] == "skipped":
+            continue
         e0, e1 = old.get("energy"), r.get("energy")
         rel = abs(e1 - e0) / abs(e0) if e0 is not None and e1 is not None else None
         out.append({**{k: r[k] for k in RUN_KEYS}, "outcome_stored": old["outcome"], "outcome": r["outcome"],
                     "energy_stored": e0, "energy": e1, "rel_diff": rel, "wall_s": r["wall_s"]})
-    return out
+    return rows, out
 
 
 def pending(grid: list[dict], done: list[dict]) -> list[dict]:
@@ -390,6 +406,8 @@ def main(argv=None) -> int:
     ap.add_argument("--reproduce", nargs="+", default=None, metavar="RAW",
                     help="re-run every --every-th run these result files ran and compare outcome and energy")
     ap.add_argument("--every", type=int, default=10, help="with --reproduce: the sampling step")
+    ap.add_argument("--model", default=None, help="with --reproduce: only this model's runs")
+    ap.add_argument("--region", default=None, help="with --reproduce: only runs whose region starts so (heating)")
     ap.add_argument("--pending", action="store_true", help="no runs: list the runs of the grid not yet done")
     ap.add_argument("--budget", type=float, default=None, help="wall seconds after which no run is started")
     ap.add_argument("--last", type=int, default=None, help="only the last N blocks of the grid (a second process)")
@@ -400,8 +418,10 @@ def main(argv=None) -> int:
     grid = QUICK if a.quick else (WIDE if a.wide else (THIN if a.thin else FULL))
     tag = "quick" if a.quick else ("wide" if a.wide else ("thin" if a.thin else "full"))
     if a.merge:  # the rows that ran (skipped ones are left to the other files; a run in two files counts once)
-        rows = list({run_key(r): r for r in done_rows(a.merge)}.values())
-        text = table(rows)
+        every = done_rows(a.merge)
+        rows = list({run_key(r): r for r in every}.values())
+        text = table(rows) + (f"{len(every) - len(rows)} rows superseded by the same run in a later file\n"
+                              if len(every) > len(rows) else "")
         print(text)
         Path(a.out).mkdir(parents=True, exist_ok=True)
         (Path(a.out) / f"{tag}.json").write_text(json.dumps({"merged": a.merge, "rows": rows}, indent=1, default=str) + "\n")
@@ -416,8 +436,9 @@ def main(argv=None) -> int:
     if a.skip_done:
         tag += "-rest"
     if a.reproduce:
-        rep = reproduce(grid, done_rows(a.reproduce), a.every, comm,
-                        log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None))
+        new, rep = reproduce(grid, done_rows(a.reproduce), a.every, comm,
+                             log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None),
+                             model=a.model, region_prefix=a.region, done=done or None, budget_s=a.budget)
         if comm.rank == 0:
             diffs = [r["rel_diff"] for r in rep if r["rel_diff"] is not None]
             same = sum(r["outcome"] == r["outcome_stored"] for r in rep)
@@ -425,7 +446,7 @@ def main(argv=None) -> int:
                   f"difference {max(diffs, default=float('nan')):.2e}")
             Path(a.out).mkdir(parents=True, exist_ok=True)
             (Path(a.out) / f"{tag}-reproduce.json").write_text(json.dumps(
-                {"commit": _commit(), "argv": sys.argv[1:], "rows": rep}, indent=1, default=str) + "\n")
+                {"commit": _commit(), "argv": sys.argv[1:], "rows": new, "comparison": rep}, indent=1, default=str) + "\n")
         return 0
     if a.pending:
         todo = pending(grid, done)
