@@ -46,8 +46,8 @@ scene, resolved model, s₀, s, h, step, start, seed, mesh and ranks), so a swee
 is completed without re-running it; ``--pending`` lists those runs. ``--reproduce RAW ... --every K``
 re-runs a sample of stored runs (``--model``, ``--region`` select) and compares outcome and energy: a
 stored file stays valid while the code since gives the same; its rows supersede the stored ones in a
-``--merge`` listing it later (a run in several files counts once, the last file's). ``--thin`` is the grid of h below
-``FULL``'s (the 3D slab to h = 0.001, the 2D models at h = 0.005).
+``--merge`` listing it later (a run in several files counts once, the last file's). ``--thin`` is
+the grid of h below ``FULL``'s (the 3D slab and the 2D models down to h = 0.001).
 """
 from __future__ import annotations
 
