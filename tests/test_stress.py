@@ -5,7 +5,8 @@ zero converged runs fail the independent checks (the residual re-assembled and t
 re-factorised agree with the reported certificate; the energy's parts add up; the energy is at least a
 lower bound valid for every state: h f₁,min × area in 2D, 3ρ^{-1/3}V(1 − rms(J − 1)) for the slab,
 with det F > 0). 70 s serial here (10 runs; the heated near −1 ribbon of the area-preserving model,
-a diagnosed failure after its continuation halves the step, takes about half of it)."""
+a diagnosed failure after its continuation halves the step, takes about half of it). Besides, without
+solves (1 s): ``--skip-done`` against the stored results and ``--merge`` counting a run once."""
 from __future__ import annotations
 
 import sys
