@@ -203,7 +203,8 @@ def _invariants(C, m, ops):
     return ops.tr(C), ops.inner(m, Cm), ops.det(C), Cm
 
 
-def stretching_density_f1(C: Any, m: Any, s0: Any, s: Any, model: str = AREA_PRESERVING) -> Any:
+def stretching_density_f1(C: Any, m: Any, s0: Any, s: Any, model: str = AREA_PRESERVING,
+                          bounded: bool = False) -> Any:
     r"""O(h) coefficient f1 of the blended energy (energy per unit reference area = h f1 + h^3 f3).
 
     ``"area-preserving"`` -- eq. f_s (valid for ``det C = 1``):
@@ -218,6 +219,14 @@ def stretching_density_f1(C: Any, m: Any, s0: Any, s: Any, model: str = AREA_PRE
 
     Note the paper's ``f_s = h f1 - 2h`` (eq. f_1): the constant ``2h`` *is* included here.
 
+    ``bounded`` (area-preserving only): the extension off ``det C = 1`` that the discrete model uses.
+    The paper's f₁ holds on the constraint; off it, for s < 0, it is unbounded below (in the director's
+    frame C = diag(a, c): s/a → −∞ as a → 0 at fixed c, while det C − 1 → −1), and an augmented
+    Lagrangian whose constraint holds in cell means only then has no inner minimum. The bounded form
+    replaces s/(m·Cm) by (s + s⁻(det C − 1))/(m·Cm), s⁻ = min(s, 0): equal on det C = 1, the paper's
+    own formula for s ≥ 0, and s det C/(m·Cm) for s < 0, for which f₁ ≥ 2 for every C (with
+    det C/(m·Cm) ≤ m⊥·Cm⊥: f₁/2 − 1 ≥ [(1 + s₀) m·Cm + (1 + s) m⊥·Cm⊥]/(s + 1) ≥ 0).
+
     Args:
         C: 2x2 stretching tensor ``(grad y)^T grad y``.
         m: planar director (2-vector).
@@ -228,6 +237,9 @@ def stretching_density_f1(C: Any, m: Any, s0: Any, s: Any, model: str = AREA_PRE
     ops = ops_for(C, m, s0, s)
     trC, a2, detC, _ = _invariants(C, m, ops)
     if model == AREA_PRESERVING:
+        if bounded:
+            s_neg = (s - ops.sqrt(s * s)) / 2  # min(s, 0), branch-free (s may be a field s(x))
+            return 2 * (1 + (trC + s0 * a2 + (s + s_neg * (detC - 1)) / a2) / (s + 1))
         return 2 * (1 + (trC + s0 * a2 + s / a2) / (s + 1))
     return 2 * (1 / detC + (trC + s0 * a2 + s * detC / a2) / (s + 1))
 

@@ -192,7 +192,8 @@ class SphereRibbon:
         m = self.director(0.3)
         C = self.C_target(0.3)[0]
         eps = 1e-6
-        f = lambda t: float(stretching_density_f1(t * C, m, self.s0, self.s, self.model))  # noqa: E731
+        # the derivative off the constraint: of the extension the 2D sheet minimises (bounded)
+        f = lambda t: float(stretching_density_f1(t * C, m, self.s0, self.s, self.model, bounded=True))  # noqa: E731
         return -0.5 * h * (f(1 + eps) - f(1 - eps)) / (2 * eps)
 
     def energy(self, h: float) -> dict:

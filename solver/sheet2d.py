@@ -354,7 +354,8 @@ class Sheet2D:
         """Energy density terms at (G, L) = (grad y, grad grad y): stretching, bending, total."""
         C, H, K, a1hat = kin.curvatures(G, L, self.m)
         em = self.energy_model
-        f1 = energies.stretching_density_f1(C, self.m, self.s0, self.s_ufl, model=em)
+        # the bounded extension off det C = 1 (the same on it; the paper's own for s >= 0): see the density's docs
+        f1 = energies.stretching_density_f1(C, self.m, self.s0, self.s_ufl, model=em, bounded=True)
         out = {"stretching": self.h * f1, "C": C, "H": H, "K": K, "a1hat": a1hat}
         if self.bending:
             gradJ = None
