@@ -196,13 +196,19 @@ def measure(ref_xy: np.ndarray, xyz: np.ndarray, annulus: tuple[float, float]) -
     # height along the fitted axis, binned in r: a cone's is monotone, a folded sheet's turns
     z = (xyz - np.asarray(fit["apex"])) @ np.asarray(fit["axis"])
     edges = np.linspace(HOLE + 0.05, RADIUS, 20)
-    zb = np.array([z[(r >= a) & (r < b)].mean() for a, b in zip(edges[:-1], edges[1:]) if ((r >= a) & (r < b)).any()])
+    keep = [((r >= a) & (r < b)) for a, b in zip(edges[:-1], edges[1:])]
+    rb = np.array([r[k].mean() for k in keep if k.any()])
+    zb = np.array([z[k].mean() for k in keep if k.any()])
     dz = np.diff(zb)
     folded = bool((dz > 0).any() and (dz < 0).any())
     beta = math.degrees(fit["half_angle"])
-    return {"half_angle_deg": beta, "error_deg": beta - pred, "predicted_deg": pred,
-            "fit_rms": float(fit["rms"]), "annulus": list(annulus), "points": int(sel.sum()),
-            "shape": "folded" if folded else "cone", "z_span": float(np.ptp(xyz[:, 2]))}
+    out = {"half_angle_deg": beta, "error_deg": beta - pred, "predicted_deg": pred,
+           "fit_rms": float(fit["rms"]), "annulus": list(annulus), "points": int(sel.sum()),
+           "shape": "folded" if folded else "cone", "z_span": float(np.ptp(xyz[:, 2])),
+           "height_profile": {"r": rb.round(4).tolist(), "z": zb.round(5).tolist()}}
+    if folded:  # the reference radius where the height along the axis turns
+        out["fold_radius"] = float(rb[1:][np.argmax(np.sign(dz) != np.sign(dz[0]))])
+    return out
 
 
 def load_now() -> str:
@@ -282,7 +288,10 @@ def run_morphoshell(build: Path, edge: float, work: Path, bias: float = 0.0, thr
            "threads": threads, "wall_s": wall if wall is not None else time.perf_counter() - t0, "steps": step,
            "dial_phase_steps": int(ms.group(1)) if ms else None, "status": status, "load": load,
            "certified": False, "certificate": "none (force and speed thresholds only)"}
-    if status == "equilibrium":
+    if status != "equilibrium":  # measure the last output written (not an equilibrium: says so in status)
+        done = sorted(int(w) for w in _WROTE.findall(text))
+        step = done[-1] if done else None
+    if step is not None and (out_dir / f"stepcount_{step}_output.vtk").is_file():
         xyz = read_vtk_points(out_dir / f"stepcount_{step}_output.vtk")
         row["measure"] = measure(nodes, xyz, ANNULUS)
         row["measure_scene_annulus"] = measure(nodes, xyz, scene_annulus())
@@ -405,7 +414,7 @@ def table(rows: list[dict]) -> str:
                 f"{'yes' if r['certified'] else 'no'} (stable={r['stable']}, neg. eig. {r['negative_eigenvalues']})")
         ang = f"{m['half_angle_deg']:.4f}" if m else "—"
         err = f"{m['error_deg']:+.4f}" if m else "—"
-        out.append(f"| {r['code']} | {r['start']} | {mesh} | {r['vertices']} / {r['dofs']} | {r['wall_s']:.1f} | {its} "
+        out.append(f"| {r['code']} | {r['start']} | {mesh} | {r['vertices'] or '—'} / {r['dofs']} | {r['wall_s']:.1f} | {its} "
                    f"| {ang} | {err} | {m.get('shape', '—')} | {cert} |")
     return head + "\n".join(out) + "\n"
 
@@ -450,6 +459,13 @@ def main(argv: Optional[list[str]] = None) -> int:
             sz = nb_jobs.pop(0)
             rows.append(run_nemablend(sz, a.work / f"nb_s{sz}"))
             print(table(rows[-1:]).splitlines()[-1], flush=True)
+    for r in [r for r in rows if r["code"] == "MorphoShell" and (r.get("measure") or {}).get("shape") == "folded"]:
+        work = a.work / f"ms_e{r['edge']}_b0.0"
+        if r["start"].startswith("ansatz"):
+            continue
+        row = nemablend_from_surface(work / "midsurface.csv", a.fold_size, a.work / f"nb_from_ms_e{r['edge']}")
+        rows.append(row)
+        print(table(rows[-1:]).splitlines()[-1], flush=True)
     md = table(rows)
     meta = {"annulus": list(ANNULUS), "thickness_t": THICKNESS, "nemablend_h": THICKNESS / 2, "s0": S0, "s": S,
             "hole": HOLE, "radius": RADIUS, "cpu_count": os.cpu_count(), "load_end": load_now(),
