@@ -22,7 +22,10 @@ nemablend runs ``nemablend solve cone`` from its default start at each ``--sizes
 so that its JIT cache is warm. Results: ``benchmarks/results/peer/results.json`` and ``table.md``.
 
     .venv/bookworm/bin/python benchmarks/bench_peer_morphoshell.py --morphoshell /tmp/morphoshell \\
-        --ms-edges 0.05 --sizes 0.2 0.14 --bias
+        --ms-edges 0.05 --bias 0.02 --sizes 0.3 0.2 0.14 --timeout 1500
+
+When MorphoShell's default start ends folded, nemablend's Newton is also started from that surface
+(:func:`nemablend_from_surface`, size ``--fold-size``) to see whether the paper's model holds it.
 """
 from __future__ import annotations
 
