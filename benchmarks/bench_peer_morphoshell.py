@@ -429,6 +429,7 @@ def main(argv: Optional[list[str]] = None) -> int:
                     help="DistMesh edge lengths (0.05: 1444 vertices, 0.025: ~5.8k)")
     ap.add_argument("--bias", type=float, default=0.0,
                     help="also run MorphoShell from the curved ansatz z = -BIAS r^2 (e.g. 0.02)")
+    ap.add_argument("--skip-flat", action="store_true", help="run MorphoShell from the biased start only")
     ap.add_argument("--sizes", type=float, nargs="+", default=[0.3, 0.2, 0.14], help="nemablend mesh sizes")
     ap.add_argument("--threads", type=int, default=2, help="MorphoShell's OpenMP threads")
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per MorphoShell run")
@@ -447,7 +448,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(BUILD_HELP, file=sys.stderr)
         return 2
     a.out.mkdir(parents=True, exist_ok=True)
-    ms_jobs = [(e, 0.0) for e in a.ms_edges] + ([(e, a.bias) for e in a.ms_edges] if a.bias else [])
+    ms_jobs = ([] if a.skip_flat else [(e, 0.0) for e in a.ms_edges]) + ([(e, a.bias) for e in a.ms_edges] if a.bias else [])
     nb_jobs = list(a.sizes)
     print(f"warm-up (untimed): nemablend size {nb_jobs[0]}", flush=True)
     run_nemablend(nb_jobs[0], a.work / "nemablend_warmup")
