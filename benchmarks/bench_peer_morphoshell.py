@@ -258,7 +258,7 @@ def run_morphoshell(build: Path, edge: float, work: Path, bias: float = 0.0, thr
     log = open(work / "stdout.txt", "w")
     t0 = time.perf_counter()
     proc = subprocess.Popen(["nice", "-n", "10"] + cmd, cwd=work, env=env, stdout=log, stderr=subprocess.STDOUT)
-    wall, step, dial, status = None, None, None, "timeout"
+    wall, step, status = None, None, "timeout"
     try:
         while time.perf_counter() - t0 < timeout:
             time.sleep(0.2)
@@ -266,7 +266,7 @@ def run_morphoshell(build: Path, edge: float, work: Path, bias: float = 0.0, thr
             m = _EQUIL.search(text)
             if m and float(m.group(2)) >= 1.0:
                 wall = time.perf_counter() - t0  # the equilibrium line; its output file follows it
-                step, dial = int(m.group(1)), float(m.group(2))
+                step = int(m.group(1))
                 while not any(int(w) == step for w in _WROTE.findall(text[m.end():])) and proc.poll() is None:
                     time.sleep(0.1)
                     text = (work / "stdout.txt").read_text(errors="replace")
@@ -342,64 +342,12 @@ def run_nemablend(size: float, work: Path, extra: tuple[str, ...] = ()) -> dict:
 
 def nemablend_from_surface(csv: Path, size: float, work: Path) -> dict:
     """Newton from another code's final mid-surface (``csv``: ``x,y,X,Y,Z`` on its vertices, e.g. the
-    MorphoShell folded state): the surface, interpolated piecewise-linearly over the Delaunay
-    triangulation of its reference vertices (nearest vertex outside their hull), is the start of the
-    ``cone`` scene at the target s, without continuation. Runs in a fresh process (this file with
-    ``--from-surface``); returns the same row as :func:`run_nemablend` plus the energy."""
-    cmd = ["nice", "-n", "10", sys.executable, str(Path(__file__).resolve()), "--from-surface", str(csv),
-           "--sizes", repr(size), "--work", str(work)]
-    load = load_now()
-    t0 = time.perf_counter()
-    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if not (work / "summary.json").is_file():
-        raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stderr[-2000:]}")
-    s = json.loads((work / "summary.json").read_text())
-    row = {"code": "nemablend", "start": "MorphoShell's final surface", "size": size, "extra": [],
-           "dofs": int(sum(s["dofs"].values())), "dofs_by_field": s["dofs"], "threads": 1, "wall_s": wall,
-           "wall_solve_s": s["wall_time_s"]["solve"], "steps": s["newton_iterations"]["total"],
-           "continuation_steps": s["continuation_steps"],
-           "status": "converged" if s["converged"] else f"failed ({p.returncode})", "stable": s["stable"],
-           "negative_eigenvalues": s["negative_eigenvalues"], "certified": bool(s["converged"] and s["stable"]),
-           "certificate": "inertia (LDL^T pivots)", "energy": s["energy"], "load": load}
-    if s["converged"]:
-        mid = np.loadtxt(work / "midsurface.csv", delimiter=",", skiprows=1)
-        row["vertices"] = int(len(mid))
-        row["measure"] = measure(mid[:, :2], mid[:, 2:], ANNULUS)
-    else:
-        row["vertices"], row["failure"] = None, s.get("failure")
+    MorphoShell folded state): the scene's ``start.kind = "surface"`` (the surface interpolated
+    linearly over its reference vertices, nearest vertex outside their hull), at the target s without
+    continuation; the same row as :func:`run_nemablend`."""
+    row = run_nemablend(size, work, ("start.kind=surface", f"start.path={csv}"))
+    row["start"] = "MorphoShell's final surface"
     return row
-
-
-def _solve_from_surface(csv: Path, size: float, work: Path) -> int:
-    """The child process of :func:`nemablend_from_surface`: the scene's solve with its closed-form
-    start (the one the ``econe`` start uses, at the target s, no continuation) replaced by the
-    interpolated surface. The summary's diagnostics still use the scene's own predicted cone."""
-    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
-
-    from nemablend.solver import run as nrun
-    from nemablend.solver import scene as scn
-
-    d = np.loadtxt(csv, delimiter=",", skiprows=1)
-    lin, near = LinearNDInterpolator(d[:, :2], d[:, 2:]), NearestNDInterpolator(d[:, :2], d[:, 2:])
-    cone = nrun._defect_cone(scn.load("cone", [f"h={THICKNESS / 2!r}", f"domain.size={size!r}"]))
-
-    class _Surface:  # the scene's cone, its "e-cone" shape replaced by the given surface
-        def __getattr__(self, name):
-            return getattr(cone, name)
-
-        def econe_shape(self, x, y, n=2):
-            q = np.column_stack([np.ravel(x), np.ravel(y)])
-            v = lin(q)
-            bad = np.isnan(v).any(1)
-            v[bad] = near(q[bad])
-            return v
-
-    sc = scn.load("cone", [f"h={THICKNESS / 2!r}", f"domain.size={size!r}"])
-    nrun._start_kind = lambda _sc: "econe"
-    nrun._defect_cone = lambda _sc: _Surface()
-    nrun.solve(sc, work, existing="clean")
-    return 0
 
 
 # -- the table ---------------------------------------------------------------------------------------
@@ -435,15 +383,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per MorphoShell run")
     ap.add_argument("--work", type=Path, default=Path("/tmp/nemablend-peer"), help="scratch folder for the runs")
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--from-surface", type=Path, help=argparse.SUPPRESS)  # the child of nemablend_from_surface
     ap.add_argument("--fold-size", type=float, default=0.2,
                     help="nemablend size for the Newton from MorphoShell's final surface when it is folded")
     a = ap.parse_args(argv)
-    if a.from_surface is not None:
-        from nemablend.solver.mpiutils import set_quiet
-
-        set_quiet(True)
-        return _solve_from_surface(a.from_surface, a.sizes[0], a.work)
     if a.morphoshell is None or not (a.morphoshell / "morphoshell.exe").is_file():
         print(BUILD_HELP, file=sys.stderr)
         return 2

@@ -361,8 +361,10 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     run = active_run(outdir)
     if run is not None:
         run.phase, run.start = "solve", start
-    if start in ("sphere", "econe"):  # a closed-form state at the target activation, no continuation
-        if start == "sphere":
+    if start in ("sphere", "econe", "surface"):  # a given state at the target activation, no continuation
+        if start == "surface":
+            P.set_start(surface_start(sc.start.path, comm), perturb=pert, seed=seed)
+        elif start == "sphere":
             ref = _ribbon(sc)
             P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=pert, seed=seed)
             if P.constrained:  # the zone's own multiplier (λ = 0 made the second AL loop repeat the first: docs/performance.md)
@@ -419,6 +421,36 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     if run is not None:
         run.phase = "output"
     return rec
+
+
+def surface_start(path: str, comm) -> Callable:
+    """The start of ``start.kind = "surface"``: the deformed mid-surface of a CSV (x,y,X,Y,Z: any solve's
+    ``midsurface.csv``, or another code's vertices) interpolated linearly over its reference points,
+    nearest-point outside their convex hull. Read on rank 0 and broadcast; a function of position only,
+    so the start does not depend on the partition."""
+    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+
+    from nemablend.solver.mpiutils import collective
+
+    data = None
+    with collective(comm, "surface start"):
+        if comm.rank == 0:
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+            if data.shape[1] < 5 or len(data) < 3 or not np.isfinite(data[:, :5]).all():
+                raise SceneError(f"scene key 'start.path' = {path!r}: needs at least 3 finite rows of x,y,X,Y,Z")
+    data = comm.bcast(data, root=0)
+    lin = LinearNDInterpolator(data[:, :2], data[:, 2:5])
+    near = NearestNDInterpolator(data[:, :2], data[:, 2:5])
+
+    def f(x):
+        q = np.column_stack([x[0], x[1]])
+        v = lin(q)
+        bad = np.isnan(v).any(axis=1)
+        if bad.any():
+            v[bad] = near(q[bad])
+        return v.T
+
+    return f
 
 
 def _lift2d(sc: Scene, prob, comm) -> dict:

@@ -32,7 +32,7 @@ FREE_THICKNESS_MODELS = ("3d", "2d-blended-free", "2d-blended-free-relaxed", "2d
 DOMAINS = ("ribbon", "rectangle", "disk", "annulus", "file")
 DIRECTORS = ("ribbon", "uniform", "defect", "angle", "data")
 CORES = ("hole", "regularised")
-STARTS = ("auto", "flat", "sphere", "lift2d", "econe")
+STARTS = ("auto", "flat", "sphere", "lift2d", "econe", "surface")
 SUPPORTS = ("free", "ends")
 SCENE_DIR = Path(__file__).resolve().parent / "scenes"
 
@@ -107,6 +107,7 @@ class Solver:
 class Start:
     kind: str = "auto"  #: auto | flat | sphere | lift2d | econe (auto: the scene's best known start)
     folds: int | None = None  #: econe: the number of folds n of the isometric e-cone start (None: 2)
+    path: str = ""  #: surface: a mid-surface CSV (header x,y,X,Y,Z, as every solve writes), interpolated as the start
     perturbation: float | None = None  #: amplitude of the seeded out-of-plane perturbation (None: 1e-3 2D, 1e-2 3D)
     seed: int | None = None  #: seed of the perturbation (None: 2026 in 2D, 1 in 3D)
 
@@ -196,7 +197,7 @@ class Scene:
 #: what every solve did before the key existed
 LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None), ("solver", "atol", None),
               ("domain", "edge_size", None), ("domain", "grading_length", None),
-              ("discretisation", "incompressibility", "al"))
+              ("discretisation", "incompressibility", "al"), ("start", "path", ""))
 #: (section, default) of the sections added later, dropped from the hash at their defaults
 LATER_SECTIONS = (("support", {"kind": "free"}),)
 
@@ -298,6 +299,8 @@ def from_dict(data: dict, *, base: Path | None = None) -> Scene:
     validate(sc)
     if sc.domain.kind == "file" and base is not None and not Path(sc.domain.path).is_absolute():
         sc.domain.path = str((base / sc.domain.path).resolve())
+    if sc.start.path and base is not None and not Path(sc.start.path).is_absolute():
+        sc.start.path = str((base / sc.start.path).resolve())
     return sc
 
 
@@ -445,6 +448,11 @@ def validate(sc: Scene) -> Scene:
         _fail("start.folds", st.folds, "is the number of folds of the econe start (start.kind = \"econe\")")
     if st.kind == "econe":
         _check_econe(sc)
+    _string("start.path", st.path)
+    if st.kind == "surface":
+        _check_surface(sc)
+    elif st.path:
+        _fail("start.path", st.path, "is the mid-surface of the surface start (start.kind = \"surface\")")
     if st.kind == "lift2d" and sc.model != "3d":
         _fail("start.kind", st.kind, "lift2d (a 2D solve lifted into the slab) is a start of model 3d")
     _choice("support.kind", sc.support.kind, SUPPORTS)
@@ -474,6 +482,24 @@ def validate(sc: Scene) -> Scene:
     if sc.is3d and d.kind == "ribbon" and d.cells is not None:
         _fail("domain.cells", d.cells, "3D slabs are sized by domain.size (structured prisms split into tetrahedra)")
     return sc
+
+
+def _check_surface(sc: Scene) -> None:
+    """The surface start: a 2D model, uniform s (the start is at the target, no continuation), and a
+    readable mid-surface CSV with the columns x, y, X, Y, Z (checked here, before any mesh)."""
+    if sc.is3d:
+        _fail("start.kind", "surface", "the surface start is a start of the 2D models")
+    if not sc.uniform_activation:
+        _fail("start.kind", "surface", "starts at the target activation: give a uniform s")
+    path = Path(sc.start.path)
+    if not sc.start.path or not path.is_file():
+        _fail("start.path", sc.start.path, "must name an existing mid-surface CSV file (x,y,X,Y,Z)")
+    try:
+        head = path.open().readline().strip().replace(" ", "")
+    except (OSError, UnicodeDecodeError) as err:
+        _fail("start.path", sc.start.path, f"cannot be read ({err})")
+    if head.split(",")[:5] != ["x", "y", "X", "Y", "Z"]:
+        _fail("start.path", sc.start.path, f"must start with the header x,y,X,Y,Z (it has {head[:40]!r})")
 
 
 def _check_econe(sc: Scene) -> None:

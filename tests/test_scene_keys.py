@@ -116,3 +116,35 @@ def test_penalty_incompressibility_converges_like_one_over_kappa():
     assert g3 / g4 == pytest.approx(10.0, rel=0.1), (g3, g4, E)
     with pytest.raises(scn.SceneError, match=r"discretisation\.incompressibility"):
         scn.validate(scn.load("ribbon-segment", ["discretisation.incompressibility=penalty"]))
+
+
+def test_surface_start_restarts_from_a_written_midsurface(tmp_path):
+    """``start.kind = "surface"``: a solve on a 12 × 12 mesh started from an 8 × 8 run's ``midsurface.csv``
+    (its vertex values, interpolated linearly) reaches the state of the 12 × 12 mesh's own closed-form
+    start, its energy to 1e-9 relative, in at most a third of the Newton iterations the flat start with
+    continuation takes there (measured: 10 against 55; the closed-form start: 10; energies to 1e-15). Bad
+    paths, headers, 3D and a path without the surface start are refused before any mesh."""
+    from nemablend.solver import run
+
+    base = ["domain.length=1.0", "model=2d-blended-free", "output.fields=false", "output.png=false",
+            "solver.verbose=false"]
+    run.solve(scn.load("ribbon-segment", base + ["domain.cells=[8, 8]"]), tmp_path / "coarse")
+    csv = tmp_path / "coarse" / "midsurface.csv"
+    fine = base + ["domain.cells=[12, 12]"]
+    out = {name: run.solve(scn.load("ribbon-segment", fine + sets), tmp_path / name).summary
+           for name, sets in (("sphere", []), ("flat", ["start.kind=flat"]),
+                              ("surface", ["start.kind=surface", f"start.path={csv}"]))}
+    for name, s in out.items():
+        assert s["converged"] and s["stable"], (name, s["failure"])
+    assert out["surface"]["start"] == "surface"
+    assert out["surface"]["energy"]["total"] == pytest.approx(out["sphere"]["energy"]["total"], rel=1e-9)
+    its = {k: s["newton_iterations"]["total"] for k, s in out.items()}
+    assert its["surface"] * 3 <= its["flat"], its
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b,c\n1,2,3\n")
+    for sets, key in ((["start.kind=surface", "start.path=/nonexistent.csv"], "start.path"),
+                      (["start.kind=surface", f"start.path={bad}"], "start.path"),
+                      (["start.kind=surface", f"start.path={csv}", "model=3d"], "start.kind"),
+                      ([f"start.path={csv}"], "start.path")):
+        with pytest.raises(scn.SceneError, match=key.replace(".", r"\.")):
+            scn.validate(scn.load("ribbon-segment", sets))
