@@ -1,6 +1,6 @@
-"""The 2D demo default against an earlier commit of the project, on this machine, in one run.
+"""A demo's default against an earlier commit of the project, on this machine, in one run.
 
-``demos/sphere_ribbon_2d.py`` with its defaults (the full sphere ribbon, 88 × 8 cells, h = 0.01, the
+``demos/sphere_ribbon_2d.py`` (``--demo 2d``, the default) with its defaults (the full sphere ribbon, 88 × 8 cells, h = 0.01, the
 paper's model, ``mpirun -n 2``) is run from this checkout and from a baseline commit (default
 ``6559439``, the state the performance work started from), each **cold** (a fresh home folder, so an
 empty JIT cache) and then **warm** (the same folder again). The baseline is checked out into a
@@ -8,9 +8,11 @@ temporary folder and set up by its own ``scripts/setup`` (its own venv, editable
 tree). The machine's BLAS is shared: the baseline is run with Debian's reference BLAS, as its set-up
 left the machine, and — to separate the levers — also with the OpenBLAS this checkout's set-up
 installs. Each run reports the process wall time (measured here, the same way for both codes), and
-from its ``summary.json`` the Newton iterations and the energy.
+from its ``summary.json`` the Newton iterations and the energy. ``--demo 3d`` runs the 3D segment demo
+``demos/sphere_ribbon_3d.py`` with its defaults instead (P3 slab on [0, 3]×[0, 1], h = 0.01, lift2d start).
 
     .venv/bookworm/bin/python benchmarks/bench_baseline.py --out benchmarks/results/baseline
+    .venv/bookworm/bin/python benchmarks/bench_baseline.py --demo 3d --out benchmarks/results/baseline3d
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ from bench_blas import environment  # the same BLAS switch as the BLAS benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
 MPIRUN = ["mpirun", "-n", "2", "--allow-run-as-root", "--oversubscribe"]
+DEMOS = {"2d": "demos/sphere_ribbon_2d.py", "3d": "demos/sphere_ribbon_3d.py"}
 
 
 def venv_python(tree: Path) -> Path:
@@ -44,11 +47,11 @@ def checkout(commit: str, where: Path) -> Path:
     return tree
 
 
-def run_demo(tree: Path, home: Path, out: Path, reference_blas: bool) -> dict:
+def run_demo(tree: Path, home: Path, out: Path, reference_blas: bool, demo: str = "2d") -> dict:
     env = {k: v for k, v in environment("reference" if reference_blas else "openblas").items()
            if not k.startswith(("NEMABLEND_CACHE", "XDG_CACHE"))}
     env["HOME"] = str(home)  # a fresh home: an empty JIT cache (cold), then the same one again (warm)
-    cmd = MPIRUN + [str(venv_python(tree)), "demos/sphere_ribbon_2d.py", "--out", str(out)]
+    cmd = MPIRUN + [str(venv_python(tree)), DEMOS[demo], "--out", str(out)]
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
     p = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
@@ -66,6 +69,7 @@ def run_demo(tree: Path, home: Path, out: Path, reference_blas: bool) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default="6559439")
+    ap.add_argument("--demo", default="2d", choices=sorted(DEMOS), help="which demo's default run")
     ap.add_argument("--out", default=None, help="folder for results.json and table.md")
     a = ap.parse_args(argv)
     rows = []
@@ -79,8 +83,8 @@ def main(argv=None) -> int:
                 home = tmp / f"home{k}"
                 home.mkdir()
                 for phase in ("cold", "warm"):
-                    r = run_demo(tree, home, tmp / f"out{k}-{phase}", ref)
-                    r.update({"code": label, "cache": phase})
+                    r = run_demo(tree, home, tmp / f"out{k}-{phase}", ref, a.demo)
+                    r.update({"code": label, "cache": phase, "demo": DEMOS[a.demo]})
                     rows.append(r)
                     print(f"[bench_baseline] {label}, {phase}: {r['wall_s']:.1f} s, {r['newton']} Newton its, "
                           f"E = {r['energy']:.13g}, load {r['load']:.1f}", flush=True)
