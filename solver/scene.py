@@ -472,7 +472,9 @@ def validate(sc: Scene) -> Scene:
     _bool("output.reference", o.reference)
     if not (isinstance(o.profiles_y, list) and len(o.profiles_y) <= 16):
         _fail("output.profiles_y", o.profiles_y, "must be a list of at most 16 numbers in [0, width]")
-    o.profiles_y = [_number("output.profiles_y", y, minimum=0.0, maximum=d.width) for y in o.profiles_y]
+    # read by 3D ribbons only (width 1); other domains ignore it, so its default fits every width
+    top = d.width if d.kind == "ribbon" else None
+    o.profiles_y = [_number("output.profiles_y", y, minimum=0.0, maximum=top) for y in o.profiles_y]
     if sc.model == "3d-area":
         if q.layers % 2:
             _fail("discretisation.layers", q.layers, "model 3d-area constrains the mid-surface, a plane of element "
