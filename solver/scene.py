@@ -280,7 +280,8 @@ def from_dict(data: dict, *, base: Path | None = None) -> Scene:
 
     Args:
         data: the scene's keys; missing keys take the defaults of the dataclasses.
-        base: folder against which a relative ``domain.path`` is resolved (the TOML file's folder).
+        base: folder against which a relative ``domain.path`` or ``start.path`` is resolved (the TOML
+            file's folder).
 
     Raises:
         SceneError: naming the first key whose value is not allowed.
@@ -296,11 +297,12 @@ def from_dict(data: dict, *, base: Path | None = None) -> Scene:
     for name, cls in _SECTIONS.items():
         kw[name] = _section(name, cls, data.get(name, {}))
     sc = Scene(**kw)
+    # the surface start's file is checked by validate: resolve it against the scene's folder first
+    if isinstance(sc.start.path, str) and sc.start.path and base is not None and not Path(sc.start.path).is_absolute():
+        sc.start.path = str((base / sc.start.path).resolve())
     validate(sc)
     if sc.domain.kind == "file" and base is not None and not Path(sc.domain.path).is_absolute():
         sc.domain.path = str((base / sc.domain.path).resolve())
-    if sc.start.path and base is not None and not Path(sc.start.path).is_absolute():
-        sc.start.path = str((base / sc.start.path).resolve())
     return sc
 
 
@@ -497,7 +499,8 @@ def _check_surface(sc: Scene) -> None:
     if not sc.start.path or not path.is_file():
         _fail("start.path", sc.start.path, "must name an existing mid-surface CSV file (x,y,X,Y,Z)")
     try:
-        head = path.open().readline().strip().replace(" ", "")
+        with path.open() as f:
+            head = f.readline().strip().replace(" ", "")
     except (OSError, UnicodeDecodeError) as err:
         _fail("start.path", sc.start.path, f"cannot be read ({err})")
     if head.split(",")[:5] != ["x", "y", "X", "Y", "Z"]:

@@ -140,6 +140,11 @@ def test_surface_start_restarts_from_a_written_midsurface(tmp_path):
     assert out["surface"]["energy"]["total"] == pytest.approx(out["sphere"]["energy"]["total"], rel=1e-9)
     its = {k: s["newton_iterations"]["total"] for k, s in out.items()}
     assert its["surface"] * 3 <= its["flat"], its
+    # in a scene file, a relative path is the scene folder's (resolved before the file is checked)
+    toml = tmp_path / "restart.toml"
+    toml.write_text('model = "2d-blended-free"\n[domain]\nkind = "ribbon"\nlength = 1.0\n'
+                    '[start]\nkind = "surface"\npath = "coarse/midsurface.csv"\n')
+    assert scn.load(str(toml)).start.path == str(csv.resolve())
     bad = tmp_path / "bad.csv"
     bad.write_text("a,b,c\n1,2,3\n")
     for sets, key in ((["start.kind=surface", "start.path=/nonexistent.csv"], "start.path"),
