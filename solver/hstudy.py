@@ -133,9 +133,7 @@ def stretching_bound(sc: Scene, n: int = 200) -> tuple[float, float] | None:
         X, Y = np.meshgrid(0.5 * L * (xg + 1), 0.5 * W * (xg + 1), indexing="ij")
         w = np.outer(0.5 * L * wg, 0.5 * W * wg)
     elif d.kind in ("disk", "annulus"):
-        r0 = d.inner_radius if d.kind == "annulus" else 0.0
-        if sc.director.kind == "defect" and sc.director.core == "hole":
-            r0 = max(r0, sc.director.core_radius)
+        r0 = run.hole_radius(sc)
         r = r0 + 0.5 * (d.radius - r0) * (xg + 1)
         t = math.pi * (xg + 1)
         R, T = np.meshgrid(r, t, indexing="ij")

@@ -136,6 +136,16 @@ def ribbon_cells(sc: Scene, length: float, size: float | None = None) -> tuple[i
     return 2 * max(1, round(length * ny / (2 * d.width))), ny
 
 
+def hole_radius(sc: Scene) -> float:
+    """The radius of the hole the mesh of a disk or annulus leaves at the centre: the annulus's inner
+    radius, or a defect's core when it is a hole (``director.core = "hole"``); 0 for none."""
+    d, m = sc.domain, sc.director
+    inner = d.inner_radius if d.kind == "annulus" else 0.0
+    if m.kind == "defect" and m.core == "hole":
+        inner = max(inner, m.core_radius)
+    return inner
+
+
 def grading(sc: Scene, size: float) -> dict:
     """The mesh builders' grading keywords for ``domain.edge_size``: the size grows linearly from the
     edge size at the free edges (and a defect's hole) to ``size`` over ``domain.grading_length`` (None:
@@ -152,9 +162,7 @@ def grading(sc: Scene, size: float) -> dict:
         if d.mesh == "structured":
             return {"x_levels": meshes.graded_levels(L, size, e, g), "y_levels": meshes.graded_levels(W, size, e, g)}
         return {"size_field": lambda x, y: min(size, e + (size - e) * max(min(x, L - x, y, W - y), 0.0) / g)}
-    inner = d.inner_radius if d.kind == "annulus" else 0.0
-    if sc.director.kind == "defect" and sc.director.core == "hole":
-        inner = max(inner, sc.director.core_radius)
+    inner = hole_radius(sc)
 
     def field(x, y):  # disks and annuli are centred at the origin
         r = math.hypot(x, y)
@@ -169,15 +177,13 @@ def triangulation(sc: Scene, comm, size: float):
     grading (:func:`mesh_2d`); graded by ``domain.edge_size`` (:func:`grading`)."""
     from nemablend import meshes
 
-    d, m = sc.domain, sc.director
+    d = sc.domain
     kw = grading(sc, size)
     if d.kind in ("ribbon", "rectangle"):
         return meshes.rectangle_triangulation(domain_length(sc), d.width, size, d.mesh, comm=comm, **kw)
     if d.kind == "file":
         return meshes.read_triangulation(d.path, comm=comm)
-    inner = d.inner_radius if d.kind == "annulus" else 0.0
-    if m.kind == "defect" and m.core == "hole":
-        inner = max(inner, m.core_radius)
+    inner = hole_radius(sc)
     if inner > 0:
         return meshes.annulus_triangulation(d.radius, inner, size, comm=comm, symmetry=d.symmetry or 0, **kw)
     return meshes.disk_triangulation(d.radius, size, comm=comm, symmetry=d.symmetry or 0, **kw)
@@ -654,8 +660,8 @@ def _cone_diagnostics(sc: Scene, cone, ref_xy: np.ndarray, def_xyz: np.ndarray, 
     out: dict = {"prediction": pred, "annulus": [a, b], "points": int(sel.sum())}
     # the lower bound h f1min × area of the energy (f1 >= f1min pointwise), on the meshed (polygonal)
     # reference domain: its boundary vertices lie on the circles, the area is that of the polygons
-    d, m = sc.domain, sc.director
-    inner = max(d.inner_radius if d.kind == "annulus" else 0.0, m.core_radius if m.core == "hole" else 0.0)
+    d = sc.domain
+    inner = hole_radius(sc)
     area = 0.0
     for c, sign in ((d.radius, 1.0), (inner, -1.0)):
         ring = ref_xy[np.abs(r - c) < 1e-6 * d.radius] if c > 0 else ref_xy[:0]
