@@ -230,7 +230,7 @@ def point_scene(cfg: StudyConfig, model: str, h: float, length: float | None = N
     residual of 1e-3 h and its constraint at 1e-4 (measured at h = 0.03: its energy is then the exact
     minimum h f1min |S| to 2e-7 relative). No fields or PNG; the closed-form comparisons are on.
     """
-    from nemablend.solver.scene import Continuation, Discretisation, Domain, Output, Solver, Start, validate
+    from nemablend.solver.scene import Discretisation, Domain, Output, Solver, Start, validate
 
     L = cfg.L if length is None else float(length)
     if model == "3d":
@@ -251,7 +251,7 @@ def point_scene(cfg: StudyConfig, model: str, h: float, length: float | None = N
                    solver=Solver(max_it=200 if stretch else 400, atol=1e-3 * h if stretch else None,
                                  al_tol=1e-4 if stretch else 1e-9, verbose=False),
                    start=Start(kind="sphere", perturbation=1e-3, seed=2026),
-                   continuation=Continuation(), output=Output(fields=False, png=False))
+                   output=Output(fields=False, png=False))
     return validate(sc)
 
 
@@ -391,7 +391,6 @@ def critical_check_3d(folder: Path, bracket: Sequence[float] | None, cfg: StudyC
     from nemablend.solver.output import write_summary
 
     t0 = time.perf_counter()
-    opts = cfg.slab_options(cfg.crit_bracket[1], _prefix("k"), perturbation=0.0)  # its discretisation is recorded
     states = []
     if bracket:
         prob = _flat_branch_3d(cfg, cfg.crit_check_size, "k", comm)
@@ -403,8 +402,8 @@ def critical_check_3d(folder: Path, bracket: Sequence[float] | None, cfg: StudyC
             states.append(st)
         prob.destroy()
     summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "size": cfg.crit_check_size,
-                         "layers": cfg.crit_layers, "degree": opts.degree, "quadrature": opts.quadrature,
-                         "kappa": opts.kappa}, "model": "3d", "s0": cfg.s0, "s": cfg.s, "bracket": bracket,
+                         "layers": cfg.crit_layers, "degree": cfg.degree3d, "quadrature": cfg.quadrature3d,
+                         "kappa": cfg.kappa}, "model": "3d", "s0": cfg.s0, "s": cfg.s, "bracket": bracket,
                "converged": _certified(states), "states": states,
                "consistent": bool(states and states[0]["stable"] and not states[-1]["stable"]),
                "wall_time_s": {"total": time.perf_counter() - t0}}
