@@ -274,7 +274,7 @@ def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=
                           s=sc.s if sc.uniform_activation else sc.s0, degree=q.degree or 2,
                           curvature=q.curvature, quadrature_degree=q.quadrature, al_kappa=v.al_kappa, prefix=prefix,
                           inexact_rtol=v.inexact_rtol, al_penalty=v.al_penalty, al_intra_kappa=v.al_intra_kappa,
-                          newton=NewtonOptions(max_it=v.max_it, verbose=v.verbose,
+                          newton=NewtonOptions(max_it=v.max_it, verbose=v.verbose, **v.newton,
                                                **({"atol": v.atol} if v.atol is not None else {})), **kw)
     if sc.domain.kind == "ribbon" and sc.domain.mesh == "structured" and sc.support.kind == "free":
         support = ribbon_support(domain_length(sc))
@@ -323,7 +323,7 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
                        kappa=q.kappa, quadrature=q.quadrature, verbose=sc.solver.verbose,
                        **({"incompressibility": q.incompressibility} if not area else {}),
                        newton_max_it=min(sc.solver.max_it, 300) if sc.solver.max_it else 300, prefix=prefix,
-                       held_ends=sc.support.kind == "ends", **kw)
+                       held_ends=sc.support.kind == "ends", newton=dict(sc.solver.newton), **kw)
     t0 = time.perf_counter()
     size = sc.domain.size or default_size(sc)
     md = meshes.slab_3d(triangulation(sc, comm, size), layers=q.layers, h=1.0, comm=comm)
@@ -811,7 +811,6 @@ def solve(sc: Scene, outdir: str | Path | None = None, comm=MPI.COMM_WORLD, exis
     """
     from nemablend.solver import output
     from nemablend.solver.errors import UserError
-    from nemablend.solver.jitstats import JitStats
     from nemablend.solver.mpiutils import deferred_interrupts, interrupt_signals
 
     outdir = Path(outdir) if outdir is not None else None
@@ -827,8 +826,8 @@ def solve(sc: Scene, outdir: str | Path | None = None, comm=MPI.COMM_WORLD, exis
     run = RunRecord(sc, outdir, resume=meta) if outdir is not None else None
     with recording(run):
         try:
-            with interrupt_signals(), JitStats() as jit:  # every kernel compiled or loaded for this scene
-                res = (_solve_3d if sc.is3d else _solve_2d)(sc, outdir, comm, jit)
+            with interrupt_signals(), Session(sc, comm, resolved=True) as session:
+                res = session.solve(outdir)
         except KeyboardInterrupt as err:
             if run is None:
                 raise
@@ -841,7 +840,169 @@ def solve(sc: Scene, outdir: str | Path | None = None, comm=MPI.COMM_WORLD, exis
     return res
 
 
-def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
+class Session:
+    """A scene's mesh and problem, built once and solved one or more times with the same kernels.
+
+    :func:`solve` is ``Session(scene).solve(outdir)``. A sweep or a study keeps the session and solves
+    again at other half-thicknesses, ``solve(outdir, h=...)``: h is a ``fem.Constant`` of every form,
+    so nothing is rebuilt or recompiled, and each solve after the first starts from the state held —
+    a continuation in h from the last solved h to the new one (one step if it converges, shorter
+    steps if not). Every solve returns its own :class:`Result`, with the summary and outputs of
+    :func:`solve`; ``start`` is ``"previous"`` for a solve from the state held.
+
+    ``problem`` is the live problem (:class:`~nemablend.solver.sheet2d.Sheet2D` or
+    :class:`~nemablend.solver.slab3d.SlabProblem`) for a study's own measurements between solves
+    (``msh`` and ``minfo``: the 2D mesh and its record). ``close()``, or the end of a ``with`` block,
+    frees it. Collective: create and solve it on every rank with the same scene.
+    """
+
+    def __init__(self, sc: Scene, comm=MPI.COMM_WORLD, *, resolved: bool = False):
+        from nemablend.solver.jitstats import JitStats
+
+        self.comm = comm
+        self.scene = sc if resolved else resolve(sc)
+        self.solves = 0
+        self.h: float | None = None  #: the half-thickness of the state held (None: nothing solved yet)
+        self.problem: Any = None
+        self.msh, self.minfo = None, {}
+        self._timer = Timer()
+        with JitStats() as jit:  # the build's kernels, counted in the first solve's summary
+            (self._build_3d if self.scene.is3d else self._build_2d)()
+        self._build_jit = jit
+
+    def _build_2d(self) -> None:
+        sc, comm, timer = self.scene, self.comm, self._timer
+        with timer("mesh"):
+            self.msh, self.minfo = mesh_2d(sc, comm)
+        _check_activation(sc, self.msh)
+        with timer("setup"):  # spaces, forms (their JIT is counted by the summary's "compile")
+            self.problem = P = sheet_problem(sc, self.msh, comm,
+                                             vertex_source=_vertex_director(sc, self.msh, self.minfo))
+        mi = self.minfo
+        print0(f"[{sc.name}] model {sc.model}, h = {sc.h}, s0 = {sc.s0} -> s = {sc.s}, P{P.opts.degree}, "
+               f"{mi.get('cells') or ''}{' cells' if 'cells' in mi else 'size ' + format(mi.get('size'), '.3g')}, "
+               f"{P.dofs()['y']} dofs", comm=comm)
+
+    def _build_3d(self) -> None:
+        sc, comm = self.scene, self.comm
+        self.problem = prob = slab_problem(sc, comm, prefix="ribbon3d_" if sc.domain.kind == "ribbon" else "slab3d_")
+        self._timer.phases.update({("setup" if k == "compile" else k): v for k, v in prob.timer.phases.items()})
+        print0(f"[{sc.name}] 3D slab, h = {sc.h}, P{prob.opts.degree} (q = {prob.opts.quadrature}), size {prob.size:.3g}, "
+               f"{sc.discretisation.layers} layer(s), dofs {prob.dofs()}, {comm.size} rank(s)", comm=comm)
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.problem is not None:
+            self.problem.destroy()
+            self.problem = None
+
+    def solve(self, outdir: str | Path | None = None, *, h: float | None = None, existing: str = "clean") -> Result:
+        """Solve at the scene's h (or at ``h``) and write the outputs into ``outdir`` (as :func:`solve`).
+
+        The first solve starts as the scene says (``start``, continuation in s); a later one from the
+        state held, by continuation in h. ``existing``: what to do with a previous run in ``outdir``
+        (``output.prepare_outdir``; the folder of the :func:`solve` in progress is left as it prepared it).
+        """
+        from nemablend.solver import output
+        from nemablend.solver.jitstats import JitStats
+
+        if self.problem is None:
+            raise RuntimeError("the session is closed")
+        outdir = Path(outdir) if outdir is not None else None
+        if h is not None and (isinstance(h, bool) or not isinstance(h, (int, float)) or not 0 < h <= 1):
+            raise SceneError(f"scene key 'h' = {h!r}: must be a number in (0, 1]")
+        if outdir is not None and active_run(outdir) is None:
+            output.prepare_outdir(outdir, existing, comm=self.comm)
+        sc = self.scene if h is None or float(h) == self.scene.h else dataclasses.replace(self.scene, h=float(h))
+        P, is3d = self.problem, sc.is3d
+        timer = self._timer if self.solves == 0 else Timer()
+        newton0 = dict(P.newton.timings) if self.solves else {}  # (a 2D Newton is built by its first solve)
+        compile0 = 0.0 if is3d else P.timings.get("compile", 0.0)
+        t0 = time.perf_counter()
+        with JitStats() as jit:
+            if self.h is None:
+                if is3d:
+                    P.set_h(sc.h)
+                    rec = _solve_slab(sc, P, outdir, self.comm)
+                else:
+                    P.h.value = sc.h
+                    rec = _solve_sheet(sc, P, outdir, self.comm)
+            else:
+                rec = _continue_h(sc, P, self.h, self.comm)
+        wall = time.perf_counter() - t0
+        if self.solves == 0:  # the build's kernels are this solve's too
+            jit.records[:0] = self._build_jit.records
+            jit.wall_s += self._build_jit.wall_s
+        # the Newton's forms are built (and compiled) on first use: setup, not solve
+        t_newton = 0.0 if is3d else P.timings.get("compile", 0.0) - compile0
+        timer.phases["setup"] = timer.phases.get("setup", 0.0) + t_newton
+        timer.phases["solve"] = wall - t_newton
+        for k in ("assemble", "factor_solve", "line_search"):  # parts of "solve": the Newton's own clocks
+            timer.phases[k] = P.newton.timings.get(k, 0.0) - newton0.get(k, 0.0)
+        if rec["failure"] is None:
+            self.h = sc.h
+        elif rec.get("state_h") is not None:  # a failed continuation in h leaves its last good state
+            self.h = rec["state_h"]
+        elif self.h is None and rec["steps"]:  # a failed first solve: the state of its last converged step
+            self.h = sc.h
+        self.solves += 1
+        return (_report_3d if is3d else _report_2d)(self, sc, rec, timer, outdir, jit)
+
+
+def _continue_h(sc: Scene, P, h_from: float, comm) -> dict:
+    """A solve from the state held at ``h_from``: continuation in h to ``sc.h`` (first step the whole
+    way; halved on failure). The 2D paper's model scales its multiplier (a membrane stress ∝ h) with h."""
+    from nemablend.solver.continuation import ContinuationError, continuation
+
+    rec: dict = {"start": "previous", "steps": [], "failure": None, "h_from": h_from}
+    is3d = sc.is3d
+    last = [h_from]
+    constrained = not is3d and P.constrained
+
+    def step():
+        hv = float(P.h.value)
+        if is3d:
+            return P.solve_step(f"h={hv:.4g}")
+        if constrained:
+            P.lam.x.array[:] *= hv / last[0]
+            P.lam.x.scatter_forward()
+        r = P.solve(f"{sc.name} h={hv:.4g}")
+        last[0] = hv
+        return r
+
+    def on_step(x):
+        _append_step(rec["steps"], _step_record("h", x.value, x.iterations, x.stable, x.negative_eigenvalues, x.energy))
+
+    state = [P.u, P.lam] if is3d else [P.y] + ([P.lam] if constrained else [])
+    span = abs(sc.h - h_from)
+    if span == 0.0:  # the same h: one Newton from the state held (its certificate again)
+        span = 1.0
+    try:
+        continuation(step, P.h, sc.h, state=state, step=span, min_step=span / 64, on_step=on_step,
+                     label=f"{sc.name}-h", comm=comm)
+        if is3d:
+            P.set_h(sc.h)
+    except ContinuationError as err:
+        rec["failure"] = _failure(len(rec["steps"]), "h", err.last_value, err, None)
+        rec["state_h"] = float(err.last_value)
+        if is3d:
+            P.set_h(float(err.last_value))
+        else:
+            P.h.value = float(err.last_value)
+    if not is3d and rec["failure"] is None:
+        from nemablend.solver.problem import last_solve
+
+        rec["outer_loops"] = last_solve(P.history)
+    return rec
+
+
+def _report_2d(sess: "Session", sc: Scene, rec: dict, timer: Timer, outdir: Path | None, jit) -> Result:
+    """Diagnostics, outputs and the summary of a 2D solve (``rec``: :func:`_solve_sheet`'s record)."""
     import dolfinx
     import ufl
 
@@ -849,23 +1010,7 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
     from nemablend.solver import output
     from nemablend.solver.sheet2d import egregium_norms, field_expressions
 
-    timer = Timer()
-    with timer("mesh"):
-        msh, minfo = mesh_2d(sc, comm)
-    _check_activation(sc, msh)
-    with timer("setup"):  # spaces, forms (their JIT is counted by the summary's "compile")
-        P = sheet_problem(sc, msh, comm, vertex_source=_vertex_director(sc, msh, minfo))
-    print0(f"[{sc.name}] model {sc.model}, h = {sc.h}, s0 = {sc.s0} -> s = {sc.s}, P{P.opts.degree}, "
-           f"{minfo.get('cells') or ''}{' cells' if 'cells' in minfo else 'size ' + format(minfo.get('size'), '.3g')}, "
-           f"{P.dofs()['y']} dofs", comm=comm)
-    t_solve = time.perf_counter()
-    rec = _solve_sheet(sc, P, outdir, comm)
-    wall = time.perf_counter() - t_solve
-    t_newton = P.timings.get("compile", 0.0)  # the Newton's forms are built (and compiled) on first use
-    timer.phases["setup"] = timer.phases.get("setup", 0.0) + t_newton
-    timer.phases["solve"] = wall - t_newton
-    for k in ("assemble", "factor_solve", "line_search"):  # parts of "solve": the Newton's own clocks
-        timer.phases[k] = P.newton.timings.get(k, 0.0)
+    P, msh, minfo, comm = sess.problem, sess.msh, sess.minfo, sess.comm
     ribbon = _ribbon(sc) if sc.output.reference else None
     files: dict = {}
     with timer("output"):
@@ -933,7 +1078,6 @@ def _solve_2d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
                        reference=reference, files=files, extra=extra, jit=jit)
     if outdir is not None:
         output.write_summary(outdir, summary, comm=comm)
-    P.destroy()
     return Result(summary, outdir)
 
 
@@ -1043,21 +1187,13 @@ def _check_activation(sc: Scene, msh) -> None:
         raise SceneError(f"scene key 's' = {sc.s!r}: the activation field reaches {lo:.4g} on the sheet; s must stay > -1")
 
 
-def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
+def _report_3d(sess: "Session", sc: Scene, rec: dict, timer: Timer, outdir: Path | None, jit) -> Result:
+    """Diagnostics, outputs and the summary of a 3D solve (``rec``: :func:`_solve_slab`'s record)."""
     from nemablend.forms import SphereRibbon
     from nemablend.forms.energies import FREE_THICKNESS
     from nemablend.solver import output
 
-    timer = Timer()
-    prob = slab_problem(sc, comm, prefix="ribbon3d_" if sc.domain.kind == "ribbon" else "slab3d_")
-    timer.phases.update({("setup" if k == "compile" else k): v for k, v in prob.timer.phases.items()})
-    print0(f"[{sc.name}] 3D slab, h = {sc.h}, P{prob.opts.degree} (q = {prob.opts.quadrature}), size {prob.size:.3g}, "
-           f"{sc.discretisation.layers} layer(s), dofs {prob.dofs()}, {comm.size} rank(s)", comm=comm)
-    t0 = time.perf_counter()
-    rec = _solve_slab(sc, prob, outdir, comm)
-    timer.phases["solve"] = time.perf_counter() - t0
-    for k in ("assemble", "factor_solve", "line_search"):  # parts of "solve": the Newton's own clocks
-        timer.phases[k] = prob.newton.timings.get(k, 0.0)
+    prob, comm = sess.problem, sess.comm
     files: dict = {}
     extra: dict = {"al_outer_iterations": prob.al_iterations}
     if "start_sheet2d" in rec:
@@ -1119,5 +1255,4 @@ def _solve_3d(sc: Scene, outdir: Path | None, comm, jit) -> Result:
                        shape=shape, reference=reference, files=files, extra=extra, jit=jit)
     if outdir is not None:
         output.write_summary(outdir, summary, comm=comm)
-    prob.destroy()
     return Result(summary, outdir)

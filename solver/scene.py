@@ -101,6 +101,7 @@ class Solver:
     inexact_rtol: float = 0.0  #: 2D AL: > 0 loosens the inner Newton while the constraint is far off
     verbose: bool = True  #: one progress line per Newton iteration on rank 0
     recheck: bool = False  #: re-assemble the final energy and residual and re-factorise the Hessian (an independent recount of the certificate)
+    newton: dict = dataclasses.field(default_factory=dict)  #: advanced: the Newton's other options (NEWTON_KEYS: shift, line search, saddle escape, ...; docs/solvers.md), e.g. {geodesic = true}
 
 
 @dataclasses.dataclass
@@ -197,7 +198,7 @@ class Scene:
 #: what every solve did before the key existed
 LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None), ("solver", "atol", None),
               ("domain", "edge_size", None), ("domain", "grading_length", None),
-              ("discretisation", "incompressibility", "al"), ("start", "path", ""))
+              ("discretisation", "incompressibility", "al"), ("start", "path", ""), ("solver", "newton", {}))
 #: (section, default) of the sections added later, dropped from the hash at their defaults
 LATER_SECTIONS = (("support", {"kind": "free"}),)
 
@@ -262,6 +263,44 @@ def _string(key: str, v: Any) -> str:
     if not isinstance(v, str):
         _fail(key, v, "must be a string")
     return v
+
+
+#: the Newton's options a scene may set in ``solver.newton`` (name: (kind, range)); its tolerance and
+#: iteration limit are ``solver.atol`` and ``solver.max_it``, its printing ``solver.verbose``
+NEWTON_KEYS = {
+    "rtol": ("number", "positive"), "stol": ("number", "positive"),
+    "shift0": ("number", "positive"), "shift_increase": ("number", "above1"), "shift_refine": ("number", "above1"),
+    "shift_decrease": ("number", "unit"), "shift_max": ("number", "positive"), "armijo": ("number", "unit"),
+    "backtrack": ("number", "unit"), "min_step": ("number", "unit"), "max_step_norm": ("number", "positive-or-none"),
+    "geodesic": ("bool", None), "geodesic_eps": ("number", "positive"), "geodesic_ratio": ("number", "positive"),
+    "extrapolate": ("integer", None), "stall_its": ("integer", None), "escape_saddles": ("bool", None),
+    "max_escapes": ("integer", None), "escape_size": ("number", "positive"), "escape_seed": ("integer", None),
+}
+
+
+def _newton_options(data: Any) -> dict:
+    """``solver.newton``: a table of :data:`NEWTON_KEYS`, each checked (kind and range)."""
+    if not isinstance(data, dict):
+        _fail("solver.newton", data, f"must be a table of Newton options ({', '.join(NEWTON_KEYS)})")
+    out = {}
+    for k, v in data.items():
+        key = f"solver.newton.{k}"
+        if k not in NEWTON_KEYS:
+            raise SceneError(f"scene key '{key}' is unknown; 'solver.newton' allows: {', '.join(NEWTON_KEYS)}")
+        kind, rng = NEWTON_KEYS[k]
+        if kind == "bool":
+            out[k] = _bool(key, v)
+        elif kind == "integer":
+            out[k] = _integer(key, v, minimum=0)
+        elif rng == "unit":
+            out[k] = _number(key, v, above=0.0)
+            if not out[k] < 1:
+                _fail(key, v, "must be in (0, 1)")
+        elif rng == "above1":
+            out[k] = _number(key, v, above=1.0)
+        else:
+            out[k] = _number(key, v, positive=True, optional=rng == "positive-or-none")
+    return out
 
 
 def _section(name: str, cls, data: Any):
@@ -437,6 +476,7 @@ def validate(sc: Scene) -> Scene:
     v.inexact_rtol = _number("solver.inexact_rtol", v.inexact_rtol, minimum=0.0, maximum=1.0)
     _bool("solver.verbose", v.verbose)
     _bool("solver.recheck", v.recheck)
+    v.newton = _newton_options(v.newton)
     st = sc.start
     _choice("start.kind", st.kind, STARTS)
     st.perturbation = _number("start.perturbation", st.perturbation, minimum=0.0, maximum=0.5, optional=True)

@@ -106,6 +106,7 @@ class SlabOptions:
     held_ends: bool = False  #: the faces x = min and x = max keep u₁ = 0 (rollers: the length is held); the points then hold only what they leave free
     newton_max_it: int = 300
     newton_atol: float = 1e-10  #: absolute residual tolerance, scaled by h·|S| (energy scale)
+    newton: dict = dataclasses.field(default_factory=dict)  #: other NewtonOptions (the saddle escape is off unless set here)
     verbose: bool = True
     prefix: str = "slab3d_"
 
@@ -240,7 +241,7 @@ class SlabProblem(SlabStarts, SlabDiagnostics):
         self.bcs, self.support_points = self._point_supports()
         opts = NewtonOptions(prefix=o.prefix, verbose=o.verbose, max_it=o.newton_max_it,
                              atol=o.newton_atol * float(self.h.value) * self.area,
-                             escape_saddles=False)
+                             **{"escape_saddles": False, **o.newton})
         self.newton = InertiaNewton(self.energy_parts, self.u, self.bcs, options=opts)
         self.lam.x.array[:] = 2.0  # the pressure of the stress-free reference at s = s0 (∂W/∂F = 2I)
         #: one record per AL outer loop of every solve (:class:`solver.problem.Problem`)

@@ -1,0 +1,92 @@
+"""A session solves one scene at several half-thicknesses with the kernels built once.
+
+The reference of each warm solve (from the state at the previous h, by continuation in h) is an
+independent cold solve of the scene at that h from its own default start: both are certified minima
+of the same discrete energy, so they must agree to the Newton's tolerance (energies to 1e-10
+relative; measured 5e-14 on the 2D segments and 1e-15 on the 3D one). A session compiles and loads no
+kernel after its first solve (h is a Constant of every form).
+"""
+from __future__ import annotations
+
+import pytest
+
+QUIET = ["solver.verbose=false", "output.fields=false", "output.png=false"]
+
+
+def _close(a: float, b: float, rtol: float = 1e-10) -> bool:
+    return abs(a - b) <= rtol * max(abs(a), abs(b))
+
+
+@pytest.mark.parametrize("model", ["2d-blended", "2d-blended-free"])
+def test_sweep_in_h_reaches_the_cold_solve_2d(model, tmp_path):
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    sets = QUIET + ["domain.cells=[12, 6]", f"model={model}"]
+    with run.Session(scn.load("ribbon-segment", sets + ["h=0.01"])) as S:
+        first = S.solve().summary
+        warm = S.solve(tmp_path / "warm", h=0.007).summary
+        again = S.solve(h=0.007).summary
+        assert S.problem.opts.model == run.SHEET_MODELS[model]
+    cold = run.solve(scn.load("ribbon-segment", sets + ["h=0.007"])).summary
+    for s in (first, warm, again, cold):
+        assert s["converged"] and s["stable"], s["failure"]
+    assert warm["start"] == "previous" and warm["h"] == 0.007 and cold["start"] == "sphere"
+    assert _close(warm["energy"]["total"], cold["energy"]["total"])
+    assert abs(warm["midsurface"]["sphere_radius"] / cold["midsurface"]["sphere_radius"] - 1) < 1e-8
+    # the same h again: the state held is converged already (0 Newton iterations), certified again
+    assert again["newton_iterations"]["total"] == 0 and _close(again["energy"]["total"], warm["energy"]["total"])
+    assert warm["kernels"]["kernels_compiled"] + warm["kernels"]["kernels_loaded"] == 0
+    assert first["kernels"]["kernels_loaded"] + first["kernels"]["kernels_compiled"] > 0
+    assert (tmp_path / "warm" / "summary.json").exists() and (tmp_path / "warm" / "midsurface.csv").exists()
+
+
+def test_sweep_in_h_reaches_the_cold_solve_3d():
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    sets = QUIET + ["model=3d", "domain.length=1.0", "domain.size=0.25", "discretisation.degree=2"]
+    with run.Session(scn.load("ribbon-segment", sets + ["h=0.02"])) as S:
+        S.solve()
+        warm = S.solve(h=0.015).summary
+    cold = run.solve(scn.load("ribbon-segment", sets + ["h=0.015"])).summary
+    assert warm["converged"] and cold["converged"] and warm["stable"] == cold["stable"]
+    assert warm["newton_iterations"]["per_step"][-1]["h"] == 0.015
+    assert _close(warm["energy"]["total"], cold["energy"]["total"])
+    assert warm["kernels"]["kernels_compiled"] + warm["kernels"]["kernels_loaded"] == 0
+
+
+def test_session_refuses_a_bad_h_and_a_closed_session():
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    S = run.Session(scn.load("ribbon-segment", QUIET + ["domain.cells=[4, 2]", "model=2d-stretch"]))
+    for bad in (0.0, -0.01, 2.0, float("nan"), "0.01"):
+        with pytest.raises(scn.SceneError, match="scene key 'h'"):
+            S.solve(h=bad)
+    S.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        S.solve()
+
+
+@pytest.mark.parametrize("model", ["2d-blended-free", "3d"])
+def test_solver_newton_options_reach_the_newton_and_keep_the_minimiser(model):
+    """``solver.newton`` sets the Newton's options (here the line search's backtracking factor and, in
+    3D, the saddle escape that is off by default); a different path to the same certified minimum."""
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    sets = QUIET + [f"model={model}"] + (["domain.cells=[8, 4]"] if model != "3d" else
+                                         ["domain.length=1.0", "domain.size=0.25", "discretisation.degree=2", "h=0.02"])
+    with run.Session(scn.load("ribbon-segment", sets + ["solver.newton.backtrack=0.3",
+                                                         "solver.newton.escape_saddles=true"])) as S:
+        varied = S.solve().summary
+        assert S.problem.newton.opts.backtrack == 0.3 and S.problem.newton.opts.escape_saddles
+    base = run.solve(scn.load("ribbon-segment", sets)).summary
+    assert varied["converged"] and base["converged"] and varied["stable"] and base["stable"]
+    assert _close(varied["energy"]["total"], base["energy"]["total"], 1e-9)
+    assert varied["scene"]["key"] != base["scene"]["key"]
+    with pytest.raises(scn.SceneError, match="solver.newton.backtrack"):
+        scn.load("ribbon-segment", ["solver.newton.backtrack=1.5"])
+    with pytest.raises(scn.SceneError, match="solver.newton.nope' is unknown"):
+        scn.load("ribbon-segment", ["solver.newton.nope=1"])
