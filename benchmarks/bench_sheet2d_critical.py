@@ -7,7 +7,8 @@ with y₃ = 0 as Dirichlet data on every y₃ dof (``sheet2d`` problem "flat"), 
 inertia of the Hessian of a second problem on the same mesh with the 3-2-1 support only ("full"),
 evaluated at that state (``solver.sheet2d.FlatBranch2D``). The full residual there must vanish
 (checked): y₃ ≡ 0 is an equilibrium of the full problem by the z → −z symmetry. Bisection in log h
-(the h-study's ``solver.thickness._bisect``).
+(the h-study's ``solver.thickness._bisect``). The branch is built from the ribbon's scene
+(``solver.run.flat_branch_2d``: the scene's mesh, options and support).
 
     .venv/bookworm/bin/python benchmarks/bench_sheet2d_critical.py --nx 110 --ny 44 --model blended-free
 
@@ -24,9 +25,9 @@ import numpy as np
 from mpi4py import MPI
 
 from nemablend.forms import SphereRibbon
+from nemablend.solver import run
+from nemablend.solver import scene as scn
 from nemablend.solver.mpiutils import print0
-from nemablend.solver.newton import NewtonOptions
-from nemablend.solver.sheet2d import FlatBranch2D, Sheet2DOptions, ribbon_mesh, ribbon_support
 from nemablend.solver.thickness import _bisect  # the study's bisection in log h (widens the bracket if needed)
 
 
@@ -44,10 +45,10 @@ def main() -> None:
     comm = MPI.COMM_WORLD
     L = a.length or SphereRibbon(0.5, 1.0).ell
     t0 = time.perf_counter()
-    msh = ribbon_mesh(comm, L, a.nx, a.ny)
-    opts = Sheet2DOptions(model=a.model, h=a.h_stable, s0=0.5, s=1.0, degree=2, prefix="c2d",
-                          newton=NewtonOptions(verbose=False, max_it=400))
-    fb = FlatBranch2D(msh, opts, ribbon_support(L))
+    sc = scn.load("ribbon-segment", [f"model=2d-{a.model}", f"h={a.h_stable}", f"domain.length={L!r}",
+                                     f"domain.cells=[{a.nx}, {a.ny}]", "discretisation.degree=2",
+                                     "solver.max_it=400", "solver.verbose=false"])
+    fb = run.flat_branch_2d(sc, comm, prefix="c2d")
     print0(f"2D {a.model}, ribbon {L:.4g} x 1, {a.nx} x {a.ny} cells, {fb.dofs()['y']} dofs")
     fb.continuation_s(1.0)
     states = []

@@ -10,7 +10,8 @@ mirror-symmetric subspace (u₃ = 0 on the mid-plane, ``SlabProblem.mirror_newto
 buckling modes that make the full-space Newton crawl on the long ribbon do not exist, and then
 certifies it on the full space (full residual and inertia of the full Hessian). ``--nx/--ny``: a
 structured grid of nx × ny cells (anisotropic: the flat state is x-invariant away from the ends,
-while h_c needs the width resolved).
+while h_c needs the width resolved). The slab and the 2D sheet of the ``lift2d`` start are built from
+the ribbon's scenes (``solver.run.Session``, ``solver.run.flat_branch_2d``).
 
     mpirun -n 2 .venv/bookworm/bin/python benchmarks/bench_slab3d_critical.py --size 0.2 --degree 3
     .venv/bookworm/bin/python benchmarks/bench_slab3d_critical.py --nx 44 --ny 10 --start continuation
@@ -28,9 +29,9 @@ import numpy as np
 from mpi4py import MPI
 
 from nemablend.forms import SphereRibbon
+from nemablend.solver import run
+from nemablend.solver import scene as scn
 from nemablend.solver.mpiutils import print0
-from nemablend.solver.slab3d import SlabOptions, ribbon_problem
-from nemablend.solver.lift import sheet2d_ribbon
 from nemablend.solver.thickness import _bisect
 
 
@@ -62,24 +63,36 @@ def main() -> None:
     L = a.length or rib.ell
     mirror = (a.flat_solve or ("mirror" if a.layers % 2 == 0 else "full")) == "mirror"
     t0 = time.perf_counter()
-    opts = SlabOptions(h=a.h_stable, degree=a.degree, kappa=a.kappa, perturbation=0.0, verbose=True, prefix="crit_")
-    lv = {}
-    if a.nx or a.ny:
-        if not (a.nx and a.ny):
-            raise SystemExit("--nx and --ny go together")
-        lv = {"x_levels": np.linspace(0.0, L, a.nx + 1), "y_levels": np.linspace(0.0, 1.0, a.ny + 1)}
-    prob = ribbon_problem(L, a.size, a.layers, opts, **lv)
-    grid = f"{a.nx} x {a.ny} cells" if lv else f"size {a.size}"
+    if bool(a.nx) != bool(a.ny):
+        raise SystemExit("--nx and --ny go together")
+    cells = [a.nx, a.ny] if a.nx else None
+    common = [f"domain.length={L!r}", "s0=0.5", "s=1.0", "solver.verbose=false"]
+    sc = scn.load("ribbon", common + ["model=3d", f"h={a.h_stable}", f"discretisation.degree={a.degree}",
+                                      f"discretisation.layers={a.layers}", f"discretisation.kappa={a.kappa!r}",
+                                      "start.kind=flat", "start.perturbation=0", "solver.verbose=true",
+                                      f"domain.cells=[{a.nx}, {a.ny}]" if cells else f"domain.size={a.size!r}"])
+    session = run.Session(sc)
+    prob = session.problem
+    opts = prob.opts
+    grid = f"{a.nx} x {a.ny} cells" if cells else f"size {a.size}"
     print0(f"ribbon {L:.4g} x 1, P{a.degree}, {grid}, {a.layers} layers, flat solve "
            f"{'mirror subspace' if mirror else 'full space'}: {prob.dofs()} dofs")
+
     def lift_flat(h: float) -> None:
-        """Start from the flat 2D free-thickness sheet at h, lifted (mirror-symmetric; a short Newton path)."""
-        sheet, rec2 = sheet2d_ribbon(L, h, 0.5, 1.0, a.size2d, flat=True)
+        """Start from the flat 2D free-thickness sheet at h (solved on its flat subspace y₃ ≡ 0, certified
+        on the full space), lifted (mirror-symmetric; a short Newton path)."""
+        sc2 = scn.load("ribbon", common + ["model=2d-blended-free", f"h={h!r}", f"domain.size={a.size2d!r}",
+                                           "discretisation.degree=2", "solver.max_it=400"])
+        t2 = time.perf_counter()
+        fb = run.flat_branch_2d(sc2, MPI.COMM_WORLD, prefix="critlift_")
+        its = sum(st.iterations for st in fb.continuation_s(1.0))  # from the reference (the direct jump fails)
+        st2 = fb.state(h)
+        st2["newton_iterations"] += its
         prob.set_h(h)
-        prob.start_from_sheet(sheet.y)
-        sheet.destroy()
-        print0(f"flat 2D start at h = {h:.5g}: {rec2['newton_iterations']} Newton its, "
-               f"{rec2['wall_time_solve']:.1f} s, stable = {rec2['stable']}")
+        prob.start_from_sheet(fb.flat.y)
+        fb.destroy()
+        print0(f"flat 2D start at h = {h:.5g}: {st2['newton_iterations']} Newton its, "
+               f"{time.perf_counter() - t2:.1f} s, stable = {st2['stable']}")
 
     if a.start == "lift2d":
         lift_flat(a.h_stable)
@@ -120,7 +133,7 @@ def main() -> None:
         if res["bracket"] is None:
             raise SystemExit("no bracket: flat is stable (or unstable) over the whole range searched")
         h_lo, h_hi = res["bracket"]
-    out = {"length": L, "size": None if lv else a.size, "cells": [a.nx, a.ny] if lv else None, "layers": a.layers,
+    out = {"length": L, "size": None if cells else a.size, "cells": cells, "layers": a.layers,
            "flat_solve": "mirror" if mirror else "full", "kappa": a.kappa, "degree": opts.degree, "start": a.start,
            "quadrature": opts.quadrature, "dofs": prob.dofs(),
            "ranks": MPI.COMM_WORLD.size, "h_critical_bracket": [h_lo, h_hi],
@@ -130,9 +143,10 @@ def main() -> None:
     if MPI.COMM_WORLD.rank == 0:
         res = Path(__file__).parent / "results"
         res.mkdir(exist_ok=True)
-        tag = a.tag or (f"L{L:.3g}_" + (f"{a.nx}x{a.ny}" if lv else f"size{a.size}") + f"_layers{a.layers}"
+        tag = a.tag or (f"L{L:.3g}_" + (f"{a.nx}x{a.ny}" if cells else f"size{a.size}") + f"_layers{a.layers}"
                         + (f"_P{a.degree}" if a.degree != 2 else "") + ("" if mirror else "_fullspace"))
         (res / f"slab3d_critical_{tag}.json").write_text(json.dumps(out, indent=1, default=float) + "\n")
+    session.close()
 
 
 if __name__ == "__main__":

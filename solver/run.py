@@ -180,7 +180,10 @@ def triangulation(sc: Scene, comm, size: float):
     d = sc.domain
     kw = grading(sc, size)
     if d.kind in ("ribbon", "rectangle"):
-        return meshes.rectangle_triangulation(domain_length(sc), d.width, size, d.mesh, comm=comm, **kw)
+        L = domain_length(sc)
+        if d.cells is not None:  # structured [nx, ny] (a 3D slab's; the 2D mesh is rectangle_cells_2d)
+            kw = {"x_levels": np.linspace(0.0, L, d.cells[0] + 1), "y_levels": np.linspace(0.0, d.width, d.cells[1] + 1)}
+        return meshes.rectangle_triangulation(L, d.width, size, d.mesh, comm=comm, **kw)
     if d.kind == "file":
         return meshes.read_triangulation(d.path, comm=comm)
     inner = hole_radius(sc)
@@ -259,10 +262,10 @@ def activation_range(sc: Scene, points: np.ndarray) -> tuple[float, float]:
 
 
 # ============================================================================ problems
-def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=None):
-    """The 2D problem of a scene on its mesh, with the scene's support."""
+def sheet_options(sc: Scene, prefix: str = "sheet2d_"):
+    """The :class:`~nemablend.solver.sheet2d.Sheet2DOptions` of a 2D scene (model, h, s, discretisation, solver)."""
     from nemablend.solver.newton import NewtonOptions
-    from nemablend.solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_support
+    from nemablend.solver.sheet2d import Sheet2DOptions
 
     q, v = sc.discretisation, sc.solver
     kw = {}
@@ -270,19 +273,44 @@ def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=
         kw["al_tol"] = v.al_tol
     if v.al_kappa_max is not None:
         kw["al_kappa_max"] = v.al_kappa_max
-    opts = Sheet2DOptions(model=SHEET_MODELS[sc.model], h=sc.h, s0=sc.s0,
+    return Sheet2DOptions(model=SHEET_MODELS[sc.model], h=sc.h, s0=sc.s0,
                           s=sc.s if sc.uniform_activation else sc.s0, degree=q.degree or 2,
                           curvature=q.curvature, quadrature_degree=q.quadrature, al_kappa=v.al_kappa, prefix=prefix,
                           inexact_rtol=v.inexact_rtol, al_penalty=v.al_penalty, al_intra_kappa=v.al_intra_kappa,
                           newton=NewtonOptions(max_it=v.max_it, verbose=v.verbose, **v.newton,
                                                **({"atol": v.atol} if v.atol is not None else {})), **kw)
+
+
+def sheet_support(sc: Scene, msh) -> list[tuple[float, float]]:
+    """The three points of a 2D scene's 3-2-1 support (the ribbon's own on a structured free ribbon)."""
+    from nemablend.solver.sheet2d import ribbon_support
+
     if sc.domain.kind == "ribbon" and sc.domain.mesh == "structured" and sc.support.kind == "free":
-        support = ribbon_support(domain_length(sc))
-    else:
-        support = support_points_2d(msh)
+        return ribbon_support(domain_length(sc))
+    return support_points_2d(msh)
+
+
+def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=None):
+    """The 2D problem of a scene on its mesh, with the scene's support."""
+    from nemablend.solver.sheet2d import Sheet2D
+
     director = None if sc.director.kind == "ribbon" else director_factory(sc, comm, vertex_source)
-    return Sheet2D(msh, opts, support=support, director=director, activation=activation_factory(sc),
-                   held_ends=sc.support.kind == "ends")
+    return Sheet2D(msh, sheet_options(sc, prefix), support=sheet_support(sc, msh), director=director,
+                   activation=activation_factory(sc), held_ends=sc.support.kind == "ends")
+
+
+def flat_branch_2d(sc: Scene, comm, prefix: str = "flat2d_"):
+    """The flat branch of a 2D scene (:class:`~nemablend.solver.sheet2d.FlatBranch2D`: solved with
+    y₃ ≡ 0, certified on the full space) on the scene's mesh, options and support — the flat-state
+    certificates of a critical thickness. The ribbon's director and a uniform s only (the flat state
+    of a patterned sheet is not an equilibrium in general)."""
+    from nemablend.solver.sheet2d import FlatBranch2D
+
+    if sc.is3d or sc.director.kind != "ribbon" or not sc.uniform_activation or sc.support.kind != "free":
+        raise SceneError(f"the 2D flat branch is set up for the free ribbon director with a uniform s (scene {sc.name!r})")
+    sc = resolve(sc)
+    msh, _ = mesh_2d(sc, comm)
+    return FlatBranch2D(msh, sheet_options(sc, prefix), sheet_support(sc, msh))
 
 
 def support_points_2d(msh) -> list[tuple[float, float]]:
@@ -325,7 +353,11 @@ def slab_problem(sc: Scene, comm, prefix: str = "slab3d_"):
                        newton_max_it=min(sc.solver.max_it, 300) if sc.solver.max_it else 300, prefix=prefix,
                        held_ends=sc.support.kind == "ends", newton=dict(sc.solver.newton), **kw)
     t0 = time.perf_counter()
-    size = sc.domain.size or default_size(sc)
+    d = sc.domain
+    if d.cells is not None:  # the largest grid spacing (reported as the slab's size)
+        size = max(domain_length(sc) / d.cells[0], d.width / d.cells[1])
+    else:
+        size = d.size or default_size(sc)
     md = meshes.slab_3d(triangulation(sc, comm, size), layers=q.layers, h=1.0, comm=comm)
     tm = time.perf_counter() - t0
     director = "ribbon" if sc.director.kind == "ribbon" else director_factory(sc, comm)
@@ -774,7 +806,8 @@ def resolve(sc: Scene) -> Scene:
     if q.quadrature is None:
         q.quadrature = DEFAULT_QUADRATURE.get(q.degree, 2 * q.degree - 2) if r.is3d else 2 * q.degree
     if r.is3d:
-        d.size = d.size or default_size(r)
+        if d.cells is None:
+            d.size = d.size or default_size(r)
         if _start_kind(r) == "lift2d":
             q.size2d = q.size2d or 0.07
     elif d.kind in ("ribbon", "rectangle") and d.mesh == "structured" and d.edge_size is None:

@@ -56,7 +56,7 @@ class Domain:
     inner_radius: float = 0.0  #: annulus inner radius (a disk with a defect hole gets it from director.core_radius)
     path: str = ""  #: file: a 2D triangle mesh (gmsh .msh or anything meshio reads)
     size: float | None = None  #: in-plane element size; None: the scene's length-scale rule (docs/scenes.md)
-    cells: list | None = None  #: ribbon/rectangle, 2D models: structured [nx, ny] cells (overrides size)
+    cells: list | None = None  #: ribbon/rectangle: structured [nx, ny] cells (overrides size; 3D: prisms split into tetrahedra)
     mesh: str = "structured"  #: ribbon/rectangle: "structured" or "gmsh"
     symmetry: int | None = None  #: disk/annulus: n >= 2 for a D_n-invariant mesh (a sector reflected and rotated); None: none
     edge_size: float | None = None  #: grading: the element size at the free edges (and a hole), growing linearly to size; None: uniform
@@ -523,8 +523,8 @@ def validate(sc: Scene) -> Scene:
                   "faces: give an even number of layers (2)")
         if st.kind not in ("auto", "flat"):
             _fail("start.kind", st.kind, "model 3d-area starts flat (auto or flat)")
-    if sc.is3d and d.kind == "ribbon" and d.cells is not None:
-        _fail("domain.cells", d.cells, "3D slabs are sized by domain.size (structured prisms split into tetrahedra)")
+    if d.cells is not None and d.mesh != "structured":
+        _fail("domain.cells", d.cells, "sets the cells of a structured mesh: not with domain.mesh = 'gmsh' (use domain.size)")
     return sc
 
 

@@ -315,18 +315,42 @@ def _bisect(evaluate, lo: float, hi: float, rtol: float, log) -> dict:
     return {"bracket": [lo, hi], "h_critical": math.sqrt(lo * hi), "states": states}
 
 
-def _flat_branch_3d(cfg: StudyConfig, size: float, prefix: str, comm):
-    """The 3D slab on the segment (mirror-symmetric mesh, ``crit_layers``, no perturbation) followed on
-    its flat branch to the target s at h = ``crit_bracket[1]`` (continuation in s from the stress-free
-    reference, unstable steps kept: the flat state is followed, not left) — the start of every 3D
-    flat-state certificate, which then changes only h (:meth:`SlabProblem.flat_state`)."""
-    from nemablend.solver.slab3d import ribbon_problem
+def flat_scene(cfg: StudyConfig, model: str, h: float, *, size: float | None = None, nx: int | None = None,
+               ny: int | None = None) -> Scene:
+    """The scene of a flat-branch certificate: the study's point scene (:func:`point_scene`) on the flat
+    start without perturbation, continued in s with first step 1/4, the saddle escape off (the iterates
+    keep the z → −z symmetry of mesh and start) and no closed-form comparison (the state is flat).
+    3D: ``crit_layers`` (even: the mesh is mirror-symmetric) and no through-thickness profiles."""
+    from nemablend.solver.scene import Continuation, validate
 
-    prob = ribbon_problem(cfg.L, size, cfg.crit_layers, cfg.slab_options(cfg.crit_bracket[1], _prefix(prefix), 0.0),
-                          comm=comm)
-    prob.start_flat()
-    prob.continuation_s(cfg.s, step=0.25, perturb_unstable=False, label="s (flat)")
-    return prob
+    sc = point_scene(cfg, model, h, size=size, layers=cfg.crit_layers, nx=nx, ny=ny)
+    sc = dataclasses.replace(sc, start=dataclasses.replace(sc.start, kind="flat", perturbation=0.0),
+                             continuation=Continuation(step=0.25),
+                             output=dataclasses.replace(sc.output, reference=False, profiles_y=[]))
+    if not sc.is3d:
+        sc.solver = dataclasses.replace(sc.solver, max_it=400, atol=None, al_tol=None,
+                                        newton={"escape_saddles": False})
+    return validate(sc)
+
+
+def _flat_branch(sc: Scene, comm):
+    """A session of a flat scene (:func:`flat_scene`) followed on its flat branch to the target s at the
+    scene's h (continuation in s from the stress-free reference, unstable steps kept: the flat state is
+    followed, not left) — the start of every flat-state certificate, which then changes only h
+    (:meth:`SlabProblem.flat_state`; in 2D a solve at the new h)."""
+    from nemablend.solver import run
+
+    S = run.Session(sc, comm)
+    res = S.solve()
+    if not res.converged:
+        S.close()
+        raise RuntimeError(f"the flat branch of {sc.model} did not reach s = {sc.s}: {res.summary['failure']['reason']}")
+    return S
+
+
+def _flat_branch_3d(cfg: StudyConfig, size: float, prefix: str, comm):
+    """The 3D flat branch on the segment at h = ``crit_bracket[1]`` (mirror-symmetric mesh: ``crit_layers``)."""
+    return _flat_branch(flat_scene(cfg, "3d", cfg.crit_bracket[1], size=size), comm)
 
 
 def _certified(states: list[dict]) -> bool:
@@ -340,7 +364,8 @@ def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
 
     t0 = time.perf_counter()
     lo, hi = cfg.crit_bracket
-    prob = _flat_branch_3d(cfg, cfg.crit_size, "c", comm)
+    session = _flat_branch_3d(cfg, cfg.crit_size, "c", comm)
+    prob = session.problem
     opts = prob.opts
     rec = []
 
@@ -360,7 +385,7 @@ def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
                "states": rec,
                "wall_time_s": {"total": time.perf_counter() - t0}}
     write_summary(folder, summary, comm=comm)
-    prob.destroy()
+    session.close()
     return summary
 
 
@@ -372,14 +397,14 @@ def flat_certificate_3d(h: float, sizes: Sequence[float], cfg: StudyConfig, comm
     rows = []
     for size in sizes:
         t0 = time.perf_counter()
-        prob = _flat_branch_3d(cfg, size, "f", comm)
-        st = prob.flat_state(h)
-        st.update({"size": size, "layers": cfg.crit_layers, "degree": cfg.degree3d, "quadrature": cfg.quadrature3d,
-                   "dofs": prob.dofs(), "wall_time": time.perf_counter() - t0})
+        with _flat_branch_3d(cfg, size, "f", comm) as session:
+            prob = session.problem
+            st = prob.flat_state(h)
+            st.update({"size": size, "layers": cfg.crit_layers, "degree": cfg.degree3d, "quadrature": cfg.quadrature3d,
+                       "dofs": prob.dofs(), "wall_time": time.perf_counter() - t0})
         print0(f"[thickness] flat 3d h = {h:g}, size {size:g}: negative pivots {st['negative_eigenvalues']} "
                f"(10κ: {st['negative_eigenvalues_10kappa']}), {st['dofs']}", comm=comm)
         rows.append(st)
-        prob.destroy()
     return rows
 
 
@@ -393,14 +418,14 @@ def critical_check_3d(folder: Path, bracket: Sequence[float] | None, cfg: StudyC
     t0 = time.perf_counter()
     states = []
     if bracket:
-        prob = _flat_branch_3d(cfg, cfg.crit_check_size, "k", comm)
-        for h in sorted(bracket, reverse=True):
-            st = prob.flat_state(h)
-            st.update({"size": cfg.crit_check_size, "layers": cfg.crit_layers, "dofs": prob.dofs()})
-            print0(f"[thickness] critical check 3d h = {h:.5g}, size {cfg.crit_check_size:g}: negative pivots "
-                   f"{st['negative_eigenvalues']} (10κ: {st['negative_eigenvalues_10kappa']})", comm=comm)
-            states.append(st)
-        prob.destroy()
+        with _flat_branch_3d(cfg, cfg.crit_check_size, "k", comm) as session:
+            prob = session.problem
+            for h in sorted(bracket, reverse=True):
+                st = prob.flat_state(h)
+                st.update({"size": cfg.crit_check_size, "layers": cfg.crit_layers, "dofs": prob.dofs()})
+                print0(f"[thickness] critical check 3d h = {h:.5g}, size {cfg.crit_check_size:g}: negative pivots "
+                       f"{st['negative_eigenvalues']} (10κ: {st['negative_eigenvalues_10kappa']})", comm=comm)
+                states.append(st)
     summary = {"scene": {"name": "sphere_ribbon_segment", "length": cfg.L, "size": cfg.crit_check_size,
                          "layers": cfg.crit_layers, "degree": cfg.degree3d, "quadrature": cfg.quadrature3d,
                          "kappa": cfg.kappa}, "model": "3d", "s0": cfg.s0, "s": cfg.s, "bracket": bracket,
@@ -415,23 +440,12 @@ def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, co
     """Critical thickness of the flat segment for a 2D model: flat start without perturbation,
     continuation in s to the target at the largest h (saddle escape off: the iterates stay planar
     by the z → −z symmetry), then one solve per h of the bisection and its inertia."""
-    from nemablend.solver import continuation as cont
-    from nemablend.solver.newton import NewtonOptions
     from nemablend.solver.output import write_summary
-    from nemablend.solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
 
     t0 = time.perf_counter()
     lo, hi = cfg.crit_bracket
-    name = model[3:]
-    opts = Sheet2DOptions(model=name, h=hi, s0=cfg.s0, s=cfg.s, degree=2, prefix=_prefix("q"),
-                          newton=NewtonOptions(verbose=False, escape_saddles=False, max_it=400))
-    msh = ribbon_mesh(comm, cfg.L, nx, ny)
-    P = Sheet2D(msh, opts, support=ribbon_support(cfg.L))
-    P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=0.0)
-    P.s.value = cfg.s0
-    state = [P.y] + ([P.lam] if P.constrained else [])
-    cont.continuation(lambda: P.solve(f"{model} flat s={float(P.s.value):.3g}"), P.s, cfg.s, state=state,
-                      step=0.25, label="flat-s", comm=comm)
+    session = _flat_branch(flat_scene(cfg, model, hi, nx=nx, ny=ny), comm)
+    P = session.problem
     rec = []
 
     def evaluate(h):
@@ -441,7 +455,8 @@ def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, co
         r = P.solve(f"{model} flat h={h:.4g}")
         zmax = comm.allreduce(float(np.abs(P.y.x.array.reshape(-1, 3)[:, 2]).max(initial=0.0)), op=MPI.MAX)
         rec.append({"h": h, "negative_eigenvalues": r.negative_eigenvalues, "null_pivots": r.zero_pivots,
-                    "stable": r.stable, "z_max": zmax, "newton_iterations": r.iterations})
+                    "stable": r.stable, "z_max": zmax, "newton_iterations": r.iterations,
+                    "energy": P.energies()["total"]})
         print0(f"[thickness] critical {model}: h = {h:.5g}: negative pivots {r.negative_eigenvalues}, "
                f"null {r.zero_pivots}, max|z| {zmax:.1e}", comm=comm)
         return bool(r.stable)
@@ -452,7 +467,7 @@ def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, co
                "converged": _certified(rec), "bracket_found": out["bracket"] is not None, "critical": out, "states": rec,
                "wall_time_s": {"total": time.perf_counter() - t0}}
     write_summary(folder, summary, comm=comm)
-    P.destroy()
+    session.close()
     return summary
 
 

@@ -90,3 +90,51 @@ def test_solver_newton_options_reach_the_newton_and_keep_the_minimiser(model):
         scn.load("ribbon-segment", ["solver.newton.backtrack=1.5"])
     with pytest.raises(scn.SceneError, match="solver.newton.nope' is unknown"):
         scn.load("ribbon-segment", ["solver.newton.nope=1"])
+
+
+def test_structured_cells_of_a_3d_slab_are_the_grid_of_the_same_size():
+    """``domain.cells`` on a 3D ribbon: the grid of nx × ny cells is the structured mesh that
+    ``domain.size`` = L/nx = 1/ny gives (same unknowns, same energy to round-off); a gmsh mesh with
+    cells is refused before anything is built."""
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    sets = QUIET + ["model=3d", "domain.length=1.0", "discretisation.degree=2", "h=0.03", "start.kind=flat",
+                    "start.perturbation=0"]
+    a = run.solve(scn.load("ribbon-segment", sets + ["domain.cells=[4, 4]"])).summary
+    b = run.solve(scn.load("ribbon-segment", sets + ["domain.size=0.25"])).summary
+    assert a["dofs"] == b["dofs"] and _close(a["energy"]["total"], b["energy"]["total"], 1e-12)
+    with pytest.raises(scn.SceneError, match="domain.cells"):
+        scn.load("ribbon-segment", ["model=3d", "domain.cells=[4, 4]", "domain.mesh=gmsh"])
+
+
+def test_flat_branch_of_a_scene_and_the_study_bisection_agree_with_the_flat_subspace_path(tmp_path):
+    """The critical thickness's flat states built from scenes. ``run.flat_branch_2d`` (flat subspace,
+    certified on the full space) of the 1 × 1 segment on 16 × 15 cells reproduces the energies of the
+    same branch built by hand (``tests/test_sheet2d.py``'s FLAT2D_SERIAL, serial dolfinx 0.5.2) to
+    1e-9, stable at h = 0.0175 and not at 0.0145 (h_c ∈ [0.01625, 0.01651]); the study's bisection
+    (``thickness.critical_2d``: a session of the flat scene, the full-space Newton) finds the same
+    states there — an independent path to the same numbers."""
+    from mpi4py import MPI
+
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+    from nemablend.solver import thickness as T
+    from tests.test_sheet2d import FLAT2D_SERIAL
+
+    sc = scn.load("ribbon-segment", QUIET + ["model=2d-blended-free", "h=0.0175", "domain.length=1.0",
+                                             "domain.cells=[16, 15]", "solver.max_it=400"])
+    fb = run.flat_branch_2d(sc, MPI.COMM_WORLD, prefix="fbscene_")
+    fb.continuation_s(1.0, step=0.5)
+    states = [fb.state(h) for h in (0.0175, 0.0145)]
+    fb.destroy()
+    assert [st["stable"] for st in states] == [True, False]
+    for st, E in zip(states, FLAT2D_SERIAL["blended-free"]):
+        assert _close(st["energy"], E, 1e-9), (st, E)
+    cfg = T.StudyConfig(length=1.0, crit_bracket=(0.0145, 0.0175), crit_rtol=0.5)
+    out = T.critical_2d(tmp_path, "2d-blended-free", 16, 15, cfg)
+    assert out["converged"] and out["critical"]["bracket"] == [0.0145, 0.0175]
+    by_h = {st["h"]: st for st in out["states"]}
+    for st in states:
+        assert by_h[st["h"]]["stable"] is st["stable"] and by_h[st["h"]]["z_max"] < 1e-10
+        assert _close(by_h[st["h"]]["energy"], st["energy"], 1e-9)
