@@ -2,15 +2,24 @@
 
 For each model (the paper's ``blended``, det C = 1; ``blended-free``) and each mesh (nx × ny
 cells, P2, lifted Hessian), the full ribbon [0, ℓ] × [0, 1] is solved for a decreasing sequence
-of half-thicknesses h by continuation in h (each solve starts from the previous h's minimiser;
-the first from the model's analytic zone plus the seeded perturbation). Every point records:
+of half-thicknesses h by continuation in h. Every problem comes from the built-in ``ribbon`` scene
+(:func:`ribbon_scene`) through one :class:`nemablend.solver.run.Session` per (model, ny): its first
+solve is the scene's start (the model's analytic zone plus the seeded perturbation; for the paper's
+model the AL's first multiplier is the zone's), each later one starts from the previous h's
+minimiser (``Session.solve(h=...)``: the multiplier scaled with h, nothing recompiled). Every point
+records, from the solve's summary (docs/outputs.md):
 
 - energy per area and per unit h against the analytic stretching energy f1 (its h → 0 limit),
   and the next term ``(E − h f1 A)/h^3`` against the analytic bending energy ``f3 A``;
 - the fitted sphere radius against the analytic R, the shape error (rms / max after rigid
   alignment) against the analytic zone;
 - the theorema egregium: ``||K_h − K_eg|| / ||K_eg||`` (all of S and y < 0.9);
-- Newton iterations, wall time, the stability certificate.
+- Newton iterations, wall time (``wall_s``: the summary's ``solve`` phase, without compilation), the
+  stability certificate; ``start`` and ``continuation_steps`` (steps in h: 1 unless a step was halved).
+
+Rows written before the scene path (no ``start`` field) started the paper's model at λ = 0 and timed
+the first solve with the Newton's compilation: their minimisers are the same, their iteration
+counts and first wall times are not comparable with later rows.
 
 Points are appended to ``benchmarks/results/sheet2d_ribbon/points.jsonl`` as they finish and are
 skipped when the script is rerun (resumable). ``--report`` prints the tables and fitted rates.
@@ -22,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -43,68 +51,68 @@ def key(r: dict) -> tuple:
     return (r["model"], r["nx"], r["ny"], r["h"])
 
 
+def ribbon_scene(model: str, ny: int, h: float, max_it: int):
+    """The built-in ``ribbon`` scene with the table's settings: the model, h, nx × ny cells (nx =
+    2·round(ℓ ny / 2), square-ish cells), P2 lifted Hessian, quiet Newton, no figure or fields."""
+    from nemablend.solver import run, scene
+
+    sets = [f"model=2d-{model}", f"h={h}", 'discretisation.curvature="lifted"', f"solver.max_it={max_it}",
+            "solver.verbose=false", "output.fields=false", "output.png=false"]
+    sc = scene.load("ribbon", sets)
+    nx = 2 * int(round(run.domain_length(sc) * ny / 2))
+    return scene.load("ribbon", sets + [f"domain.cells=[{nx}, {ny}]"])
+
+
+def row(summary: dict, P) -> dict:
+    """One table row from a solve's summary (docs/outputs.md); the full constraint residual (the summary
+    holds only its L2 norm for an unconstrained model) from the live problem ``P``."""
+    s = summary
+    h, ref, mid = s["h"], s["reference"], s["midsurface"]
+    eref, err, eg = ref["energy"], ref["errors"], s["theorema_egregium"]
+    A = eref["area"]
+    nx, ny = s["scene"]["resolved"]["domain"]["cells"]
+    E = s["energy"]["total"]
+    f1A, f3A = eref["stretching"] / h, eref["bending"] / h ** 3
+    return {"model": s["model"].removeprefix("2d-"), "nx": nx, "ny": ny, "h": h, "dofs": s["dofs"]["y"],
+            "newton_iterations": s["newton_iterations"]["total"], "wall_s": s["wall_time_s"]["solve"],
+            "stable": s["stable"], "negative_pivots": s["negative_eigenvalues"],
+            "energy": E, "energy_per_area": E / A, "f1_h": E / (h * A), "f1_exact": f1A / A,
+            "next_term_over_h3": (E - h * f1A) / h ** 3, "f3A_exact": f3A,
+            "R": mid["sphere_radius"], "R_exact": ref["ribbon"]["R"], "sphere_rms": mid["sphere_rms"],
+            "shape_rms": err["shape_rms"], "shape_max": err["shape_max"],
+            "egregium_l2": eg["all"]["l2_relative"], "egregium_l2_y<0.9": eg["y<0.9"]["l2_relative"],
+            "K_h_mean": eg["all"]["K_h_mean"], "K_eg_mean": eg["all"]["K_egregium_mean"],
+            "constraint": P.constraint_residual(),
+            "start": s["start"], "continuation_steps": s["continuation_steps"]}
+
+
 def series(model: str, ny: int, hs: list[float], max_it: int) -> None:
+    """One session per (model, ny): the first h from the scene's start, each later one from the state held."""
     from mpi4py import MPI
 
-    from nemablend.forms.ribbon import SphereRibbon
+    from nemablend.solver import run
     from nemablend.solver.mpiutils import print0
-    from nemablend.solver.newton import NewtonError, NewtonOptions
-    from nemablend.solver.sheet2d import (MODELS, Sheet2D, Sheet2DOptions, egregium_norms, ribbon_mesh, ribbon_support,
-                                shape_diagnostics)
 
     comm = MPI.COMM_WORLD
-    em = MODELS[model][0]
-    ref = SphereRibbon(0.5, 1.0, model=em)
-    nx = 2 * int(round(ref.ell * ny / 2))
+    sc = ribbon_scene(model, ny, hs[0], max_it)
+    nx = sc.domain.cells[0]
     done = {key(r) for r in load()}
-    todo = [h for h in hs if (model, nx, ny, h) not in done]
-    if not todo:
+    if all((model, nx, ny, h) in done for h in hs):
         return
-    msh = ribbon_mesh(comm, ref.ell, nx, ny)
-    opts = Sheet2DOptions(model=model, h=hs[0], curvature="lifted", prefix=f"br2_{model}_{ny}_",
-                          newton=NewtonOptions(max_it=max_it, verbose=False))
-    P = Sheet2D(msh, opts, support=ribbon_support(ref.ell))
-    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
-    A = ref.ell
-    h_prev = hs[0]
-    for h in hs:
-        if P.constrained:  # the multiplier is a membrane stress ∝ h: rescale it for the next start
-            P.lam.x.array[:] *= h / h_prev
-        P.h.value = h
-        h_prev = h
-        t0 = time.perf_counter()
-        try:
-            res = P.solve(f"ribbon {model} {nx}x{ny} h={h}")
-        except NewtonError as err:
-            print0(f"FAILED {model} {nx}x{ny} h={h}: {err}", comm=comm)
-            break
-        wall = time.perf_counter() - t0
-        if (model, nx, ny, h) in done:
-            continue
-        en = P.energies()
-        shp = shape_diagnostics(P, ref)
-        msc = ref.dilation ** 2
-        eg = egregium_norms(P, ref.lambda1, metric_scale=msc)
-        egi = egregium_norms(P, ref.lambda1, exclude_top=0.1, metric_scale=msc)
-        Eref = ref.energy(h)
-        f1A, f3A = Eref["stretching"] / h, Eref["bending"] / h ** 3
-        row = {"model": model, "nx": nx, "ny": ny, "h": h, "dofs": P.dofs()["y"], "newton_iterations": res.iterations,
-               "wall_s": wall, "stable": res.stable, "negative_pivots": res.negative_eigenvalues,
-               "energy": en["total"], "energy_per_area": en["total"] / A,
-               "f1_h": en["total"] / (h * A), "f1_exact": f1A / A,
-               "next_term_over_h3": (en["total"] - h * f1A) / h ** 3, "f3A_exact": f3A,
-               "R": shp["midsurface"]["sphere_radius"], "R_exact": ref.R,
-               "sphere_rms": shp["midsurface"]["sphere_rms"],
-               "shape_rms": shp["shape_error"]["rms"], "shape_max": shp["shape_error"]["max"],
-               "egregium_l2": eg["l2_relative"], "egregium_l2_y<0.9": egi["l2_relative"],
-               "K_h_mean": eg["K_h_mean"], "K_eg_mean": eg["K_egregium_mean"],
-               "constraint": P.constraint_residual()}
-        if comm.rank == 0:
-            OUT.parent.mkdir(parents=True, exist_ok=True)
-            with OUT.open("a") as f:
-                f.write(json.dumps(row, default=float) + "\n")
-        print0(json.dumps(row, default=float), comm=comm)
-    P.destroy()
+    with run.Session(sc, comm) as S:
+        for h in hs:
+            res = S.solve(h=h)  # the first: the scene's start (the analytic zone); then continuation in h
+            if not res.converged:
+                print0(f"FAILED {model} {nx}x{ny} h={h}: {res.summary['failure']['reason']}", comm=comm)
+                break
+            if (model, nx, ny, h) in done:
+                continue
+            r = row(res.summary, S.problem)
+            if comm.rank == 0:
+                OUT.parent.mkdir(parents=True, exist_ok=True)
+                with OUT.open("a") as f:
+                    f.write(json.dumps(r, default=float) + "\n")
+            print0(json.dumps(r, default=float), comm=comm)
 
 
 def report() -> None:
