@@ -6,9 +6,10 @@ Three measurements (each writes JSON to ``benchmarks/results/compile/``):
   cache directory: cold (everything compiled) then warm (everything loaded). Prints the per-kernel
   table of the cold run, both wall times, the kernels compiled in each (the warm run must compile
   none) and the ratios compile / cold wall and warm / cold wall.
-* ``flags``: the 2D ribbon's Newton forms (serial) compiled with -O0/-O1/-O2/-O3, each in a fresh
-  cache: compile time of each, and the assembly time of one Newton iteration's matrices and
-  vectors (best of ``--repeat``) with those kernels; the assembled values are compared with -O2's.
+* ``flags``: the 2D ribbon's Newton forms (serial; the built-in ``ribbon`` scene's problem at its
+  start, :func:`_ribbon`) compiled with -O0/-O1/-O2/-O3, each in a fresh cache: compile time of
+  each, and the assembly time of one Newton iteration's matrices and vectors (best of ``--repeat``)
+  with those kernels; the assembled values are compared with -O2's.
 * ``exprs``: the output fields of the ribbon (``sheet2d.field_expressions``, 13 fields) compiled
   as 13 Expressions (what the output does today) vs one Expression of all their components
   stacked into a vector; both cold; the interpolated P1 values must agree to round-off.
@@ -112,17 +113,23 @@ def bench_demo(a) -> None:
 
 # ----------------------------------------------------------------------------- ribbon problem
 def _ribbon(nx: int, ny: int):
+    """The ribbon's Sheet2D (paper's model, h = 0.01, P2) from the built-in ``ribbon`` scene on nx × ny
+    cells (serial), by the scene path's mesh and problem (``run.mesh_2d``, ``run.sheet_problem``), at
+    the scene's start (the analytic zone plus its seeded perturbation) without solving: the Newton's
+    forms are compiled on first use of ``P.newton``, which needs the start (it builds the support)."""
     from mpi4py import MPI
 
+    from nemablend.forms.energies import AREA_PRESERVING, FREE_THICKNESS
     from nemablend.forms.ribbon import SphereRibbon
-    from nemablend.solver.newton import NewtonOptions
-    from nemablend.solver.sheet2d import MODELS, Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+    from nemablend.solver import run, scene
 
-    opts = Sheet2DOptions(model="blended", h=0.01, s0=0.5, s=1.0, degree=2, newton=NewtonOptions(verbose=False))
-    ref = SphereRibbon(0.5, 1.0, model=MODELS["blended"][0])
-    msh = ribbon_mesh(MPI.COMM_SELF, ref.ell, nx, ny)
-    P = Sheet2D(msh, opts, support=ribbon_support(ref.ell))
-    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
+    sc = run.resolve(scene.load("ribbon", ["model=2d-blended", "h=0.01", "s0=0.5", "s=1.0", "discretisation.degree=2",
+                                           f"domain.cells=[{nx}, {ny}]", "solver.verbose=false"]))
+    comm = MPI.COMM_SELF
+    msh, _ = run.mesh_2d(sc, comm)
+    P = run.sheet_problem(sc, msh, comm)
+    ref = SphereRibbon(sc.s0, sc.s, model=FREE_THICKNESS if sc.free_thickness else AREA_PRESERVING)
+    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=sc.start.perturbation, seed=sc.start.seed)
     return P, ref
 
 

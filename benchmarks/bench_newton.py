@@ -1,53 +1,62 @@
-r"""Newton iterations on the 2D sphere ribbon: the old settings against the new ones, in one run.
+r"""Newton iterations on the 2D sphere ribbon: variants of the Newton's options, in one run.
 
-The demo default (``demos/sphere_ribbon_2d.py``: the paper's model and the free-thickness one,
-h = 0.01, P2 lifted Hessian on 88 × 8 cells, sphere start, adaptive AL) is solved once per
-*variant* — a set of :class:`solver.newton.NewtonOptions` overrides — and for each solve the
-script prints the Newton iterations (total, per AL loop, shifted / unshifted, accelerated),
-the wall time of the solve, the final energy, the sphere-fit radius, the stability certificate
-(negative pivots of the unshifted Hessian at the end) and the ratios to the old settings.
+The demo default (the built-in ``ribbon`` scene, as ``demos/sphere_ribbon_2d.py``: the paper's
+model and the free-thickness one, h = 0.01, P2 lifted Hessian on 88 × 8 cells, sphere start, for the
+paper's model with the analytic zone's multiplier as the AL's first λ, adaptive AL) is solved once
+per *variant* — a ``solver.newton`` table of the scene (:data:`nemablend.solver.scene.NEWTON_KEYS`,
+the same as ``--set solver.newton.geodesic=true``), solved by :func:`nemablend.solver.run.solve` —
+and for each solve the script prints the Newton iterations (total, per AL loop, shifted /
+unshifted, accelerated), the wall time of the solve (the summary's ``solve`` phase: without
+compilation), the final energy, the sphere-fit radius, the stability certificate (negative pivots
+of the unshifted Hessian at the end) and the ratios to the ``default`` variant.
 
 Run (2 ranks, as the demo)::
 
     mpirun -n 2 python benchmarks/bench_newton.py --out benchmarks/results/newton
 
-``--nx 40 --ny 4`` for a quick look; ``--variants old,new`` to choose; ``--models blended``.
+``--nx 40 --ny 4`` for a quick look; ``--variants default,geodesic`` to choose; ``--models blended``.
 Writes ``results.json`` and ``table.md`` in ``--out``.
+
+Earlier variants: ``new`` (the zone's multiplier as the first λ) is the scene's start now, so it is
+``default`` (the name is still accepted). Two start levers the scene path does not offer were
+dropped: ``old`` (λ = 0 as the first multiplier) and ``scaled`` / ``scaled_zone`` (the opened
+sphere family with its scale optimised on the first objective, without / with the zone's
+multiplier). Their results (``benchmarks/results/newton/report.md``, docs/solvers.md,
+docs/performance.md) were measured with the script of commit 5258922 (``git show
+5258922:benchmarks/bench_newton.py``), which built the Sheet2D directly; so were the earlier
+``geodesic`` / ``extrap`` rows, started at λ = 0.
 """
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
 from nemablend.forms.ribbon import SphereRibbon  # noqa: E402
-from nemablend.solver import sheet2d  # noqa: E402
+from nemablend.solver import run as srun  # noqa: E402
+from nemablend.solver import scene  # noqa: E402
 from nemablend.solver.mpiutils import print0  # noqa: E402
-from nemablend.solver.problem import perturbation  # noqa: E402
-from nemablend.solver.newton import InertiaNewton, NewtonOptions  # noqa: E402
+from nemablend.solver.newton import InertiaNewton  # noqa: E402
 
-#: the variants: NewtonOptions overrides (the "old" one: the defaults), plus two start levers:
-#: "start": "scaled" (the opened sphere family, :func:`opened_zone`, scale optimised first) and
-#: "multiplier": "zone" (the AL's first λ from the analytic zone, :func:`zone_multiplier`)
+#: the variants: ``solver.newton`` tables of the scene (``default``: none, the scene's defaults)
 VARIANTS: dict[str, dict] = {
-    "old": {},
-    "new": {"multiplier": "zone"},  # the zone's multiplier as the AL's first λ (paper's model only)
+    "default": {},
     "geodesic": {"geodesic": True},
     "extrap": {"extrapolate": 6},
-    "scaled": {"start": "scaled"},  # the sphere family with its scale optimised (golden section)
-    "scaled_zone": {"start": "scaled", "multiplier": "zone"},  # the same with the zone's multiplier (the default start's)
     "geo_free": {"geodesic": True, "geodesic_ratio": 1e30},
     "geo_ext": {"geodesic": True, "geodesic_ratio": 1e30, "extrapolate": 6},
 }
+#: earlier names of variants kept
+ALIASES = {"new": "default"}
+#: earlier variants the scene path does not offer (measured with the script of commit 5258922)
+DROPPED = {"old": "lambda = 0 as the first multiplier", "scaled": "the opened sphere family, scale optimised",
+           "scaled_zone": "the opened sphere family with the zone's multiplier"}
 
 
 def _record(store: list):
@@ -64,117 +73,35 @@ def _record(store: list):
     return orig
 
 
-def opened_zone(ref: SphereRibbon, c: float):
-    """The sphere family of the analytic zone: radius c·R, angles scaled by 1/c.
-
-    ``y_c = c_R + cR (cos ψ sin α, sin ψ, cos ψ cos α)`` with ``sin ψ = σy/c``, ``α = (kx + β(y))/c``:
-    c = 1 is the closed zone; for c > 1 the ring opens (the ends no longer meet) while the bottom row
-    keeps its length and the metric differs from C₀ only through cos ψ (near the top edge).
-    """
-    def f(x):
-        sp = ref.sigma * x[1] / c
-        cp = np.sqrt(1 - sp ** 2)
-        al = (ref.k * x[0] + ref.beta(x[1])) / c
-        Rc = c * ref.R
-        return np.vstack([Rc * cp * np.sin(al), Rc * sp, Rc * cp * np.cos(al) - Rc])
-    return f
+def _toml(v) -> str:
+    """A value as ``--set`` reads it (a TOML value)."""
+    return ("true" if v else "false") if isinstance(v, bool) else repr(v)
 
 
-def optimise_scale(P, ref: SphereRibbon, perturb: float, seed: int, lo: float = 1.0, hi: float = 1.6,
-                   tol: float = 2e-3) -> tuple[float, int]:
-    """Golden-section search of the start energy over the family's scale c (energy evaluations only).
-
-    The energy is the Newton's first objective (for the paper's model: λ = 0 and the first AL penalty),
-    invariant under the rigid placement, so y is interpolated without it. Returns (c, evaluations).
-    """
-    xg = P.msh.geometry.x
-    comm = P.comm
-    bbox = (comm.allreduce(float(xg[:, 0].min()), op=MPI.MIN), comm.allreduce(float(xg[:, 0].max()), op=MPI.MAX),
-            comm.allreduce(float(xg[:, 1].min()), op=MPI.MIN), comm.allreduce(float(xg[:, 1].max()), op=MPI.MAX))
-    n_eval = 0
-
-    def energy(c):
-        nonlocal n_eval
-        f = opened_zone(ref, c)
-
-        def g(x):
-            v = f(x)
-            v[2] += perturbation(x, perturb, seed, bbox)
-            return v
-        P.y.interpolate(g)
-        P.y.x.scatter_forward()
-        n_eval += 1
-        return P.newton.energy()
-
-    gr = (math.sqrt(5) - 1) / 2
-    a, b = lo, hi
-    x1, x2 = b - gr * (b - a), a + gr * (b - a)
-    f1, f2 = energy(x1), energy(x2)
-    while b - a > tol:
-        if f1 < f2:
-            b, x2, f2 = x2, x1, f1
-            x1 = b - gr * (b - a)
-            f1 = energy(x1)
-        else:
-            a, x1, f1 = x1, x2, f2
-            x2 = a + gr * (b - a)
-            f2 = energy(x2)
-    return 0.5 * (a + b), n_eval
-
-
-def zone_multiplier(ref: SphereRibbon, h: float) -> float:
-    """The AL multiplier of the analytic zone to O(h): stationarity of ``h f1(tC₀) + λ(det(tC₀) − 1)``
-    in the dilation t at t = 1 (C₀ minimises f1 on det C = 1, so the dilation is the one direction the
-    multiplier balances): ``λ₀ = −(h/2) d/dt f1(tC₀)|₁`` (central difference; uniform over S)."""
-    from nemablend.forms import energies
-
-    y = 0.3
-    C0 = ref.C_target(y)[0]
-    m = ref.director(y)[0] if ref.director(y).ndim > 1 else ref.director(y)
-    eps = 1e-6
-    f = lambda t: float(energies.stretching_density_f1(t * C0, m, ref.s0, ref.s, model=energies.AREA_PRESERVING))  # noqa: E731
-    return -0.5 * h * (f(1 + eps) - f(1 - eps)) / (2 * eps)
+def variant_scene(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = False) -> scene.Scene:
+    """The built-in ``ribbon`` scene at the demo's settings with the variant's ``solver.newton`` table."""
+    sets = [f"model=2d-{model}", f"h={h}", f"domain.cells=[{nx}, {ny}]", 'start.kind="sphere"', "solver.max_it=2000",
+            f"solver.verbose={_toml(verbose)}", "output.fields=false", "output.png=false",
+            f'name="ribbon-{variant}"']
+    sets += [f"solver.newton.{k}={_toml(v)}" for k, v in VARIANTS[variant].items()]
+    return scene.load("ribbon", sets)
 
 
 def run(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = False) -> dict:
-    """One solve of the demo default with the variant's Newton options (and start), as run_ribbon's sphere start."""
+    """One solve of the demo default with the variant's Newton options, by the scene path."""
     store: list = []
     orig = _record(store)
-    spec = dict(VARIANTS[variant])
-    start = spec.pop("start", "sphere")
-    lam0 = spec.pop("multiplier", None)
-    nopts = NewtonOptions(max_it=2000, verbose=verbose, **spec)
-    tag = f"bn_{model.replace('-', '_')}_{variant}_"
-    opts = sheet2d.Sheet2DOptions(model=model, h=h, newton=nopts, prefix=tag)
-    em = sheet2d.MODELS[model][0]
-    ref = SphereRibbon(opts.s0, opts.s, model=em)
-    perturb, seed = 1e-3, 2026  # run_ribbon's defaults
+    sc = variant_scene(model, variant, nx, ny, h, verbose)
     comm = MPI.COMM_WORLD
-    msh = sheet2d.ribbon_mesh(comm, ref.ell, nx, ny)
-    scale, n_eval, t_scale = 1.0, 0, 0.0
-    if start == "scaled":
-        t0 = time.perf_counter()
-        probe = sheet2d.Sheet2D(msh, dataclasses.replace(opts, prefix=tag + "probe_"), support=None)
-        scale, n_eval = optimise_scale(probe, ref, perturb, seed)
-        probe.destroy()
-        t_scale = time.perf_counter() - t0
-    P = sheet2d.Sheet2D(msh, opts, support=sheet2d.ribbon_support(ref.ell))
-    shape = opened_zone(ref, scale) if start == "scaled" else (lambda x: ref.shape(x[0], x[1]).T)
-    P.set_start(shape, perturb=perturb, seed=seed)
-    _ = P.newton  # compile before the clock
-    lam_start = None
-    if lam0 == "zone" and P.constrained:
-        lam_start = zone_multiplier(ref, h)
-        P.lam.x.array[:] = lam_start
-        P.lam.x.scatter_forward()
-    t0 = time.perf_counter()
     try:
-        res = P.solve("ribbon2d")
+        with srun.Session(sc, comm) as S:
+            s = S.solve().summary
+            P = S.problem
+            constraint = P.constraint_residual() if P.constrained else None
     finally:
         InertiaNewton.solve = orig
-    wall = time.perf_counter() - t0
-    en = P.energies()
-    shp = sheet2d.shape_diagnostics(P, ref)
+    # the scene's start for the paper's model (run._solve_sheet): the zone's multiplier
+    lam_start = SphereRibbon(sc.s0, sc.s).zone_multiplier(h) if sc.model == "2d-blended" else None
     loops = []
     for rec in store:
         hist = rec["history"]
@@ -185,22 +112,24 @@ def run(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = Fa
                       "rejected": sum(1 for x in hist if x["step"] == 0),
                       "accelerated": sum(1 for x in acc if x.get("accelerated")),
                       "negative_pivots_end": rec["negative"]})
+    mid = s["midsurface"]
     out = {"model": model, "variant": variant, "nx": nx, "ny": ny, "h": h, "options": VARIANTS[variant],
-           "start_scale": scale, "start_multiplier": lam_start, "start_energy_evaluations": n_eval, "start_scale_time": t_scale,
-           "iterations": res.iterations, "loops": loops,
+           "scene_key": s["scene"]["key"], "converged": s["converged"],
+           "start_scale": 1.0, "start_multiplier": lam_start, "start_energy_evaluations": 0, "start_scale_time": 0.0,
+           "iterations": s["newton_iterations"]["total"], "loops": loops,
            "shifted": sum(x["shifted"] for x in loops), "unshifted": sum(x["unshifted"] for x in loops),
            "accelerated": sum(x["accelerated"] for x in loops),
-           "wall_solve": wall + t_scale, "timings": dict(P.newton.timings),
-           "energy": en["total"], "radius": shp["midsurface"]["sphere_radius"],
-           "end_gap": shp["midsurface"].get("end_gap"), "constraint": P.constraint_residual() if P.constrained else None,
-           "stable": res.stable, "negative_eigenvalues": res.negative_eigenvalues,
+           "wall_solve": s["wall_time_s"]["solve"], "timings": s["newton_timings"],
+           "energy": s["energy"]["total"], "radius": mid.get("sphere_radius"),
+           "end_gap": mid.get("end_gap"), "constraint": constraint,
+           "stable": s["stable"], "negative_eigenvalues": s["negative_eigenvalues"],
            "histories": [rec["history"] for rec in store]}
-    P.destroy()
+    if not s["converged"]:
+        print0(f"[bench_newton] {model} {variant}: FAILED: {s['failure']['reason']}", comm=comm)
     print0(f"[bench_newton] {model:13s} {variant:10s}: {out['iterations']:4d} its "
            f"(loops {[x['iterations'] for x in loops]}, shifted {out['shifted']}, accelerated {out['accelerated']}), "
            f"solve {out['wall_solve']:.1f} s, E = {out['energy']:.12e}, R = {_fmt(out['radius'], '.5f')}, "
-           f"gap {out['end_gap']}, start scale {scale:.4f}, "
-           f"negative pivots {out['negative_eigenvalues']}, stable {out['stable']}", comm=comm)
+           f"gap {out['end_gap']}, negative pivots {out['negative_eigenvalues']}, stable {out['stable']}", comm=comm)
     return out
 
 
@@ -211,10 +140,10 @@ def _fmt(x, spec: str) -> str:
 
 def table(rows: list[dict]) -> str:
     lines = ["| model | variant | Newton its | per AL loop | shifted / unshifted | accelerated | solve s | "
-             "energy | ΔE vs old | R | neg. pivots | its ratio | time ratio |",
+             "energy | ΔE vs default | R | neg. pivots | its ratio | time ratio |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        ref = next((x for x in rows if x["model"] == r["model"] and x["variant"] == "old"), r)
+        ref = next((x for x in rows if x["model"] == r["model"] and x["variant"] == "default"), r)
         lines.append(f"| {r['model']} | {r['variant']} | {r['iterations']} | {[x['iterations'] for x in r['loops']]} | "
                      f"{r['shifted']} / {r['unshifted']} | {r['accelerated']} | {r['wall_solve']:.1f} | "
                      f"{r['energy']:.12e} | {r['energy'] - ref['energy']:+.1e} | {_fmt(r['radius'], '.5f')} | "
@@ -233,9 +162,18 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None)
     p.add_argument("--verbose", action="store_true", help="print every Newton iteration")
     a = p.parse_args(argv)
+    variants = []
+    for v in a.variants.split(","):
+        v = ALIASES.get(v, v)
+        if v in DROPPED:
+            p.error(f"variant {v!r} ({DROPPED[v]}) is not a scene option; it was measured with the script of "
+                    f"commit 5258922 (benchmarks/results/newton/report.md)")
+        if v not in VARIANTS:
+            p.error(f"unknown variant {v!r}; choose from {', '.join(VARIANTS)}")
+        variants.append(v)
     ny = a.ny or max(4, 2 * round(4 * math.sqrt(0.01 / a.h)))  # the demo's default mesh
     nx = a.nx or 2 * round(SphereRibbon(0.5, 1.0).ell * ny / 2)
-    rows = [run(m, v, nx, ny, a.h, a.verbose) for m in a.models.split(",") for v in a.variants.split(",")]
+    rows = [run(m, v, nx, ny, a.h, a.verbose) for m in a.models.split(",") for v in variants]
     tab = table(rows)
     print0("\n" + tab, comm=MPI.COMM_WORLD)
     if a.out and MPI.COMM_WORLD.rank == 0:
