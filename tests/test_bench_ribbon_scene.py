@@ -63,3 +63,27 @@ def test_dropped_or_unknown_variants_are_refused_before_any_solve(variant, capsy
     assert err.value.code == 2
     msg = capsys.readouterr().err
     assert variant in msg and ("5258922" in msg if variant in bn.DROPPED else "choose from" in msg)
+
+
+@pytest.mark.slow
+def test_ribbon_series_reproduces_a_stored_row(tmp_path, monkeypatch):
+    """The cheapest stored row (free-thickness model, 44 × 4, h = 0.01; written by the earlier script,
+    which built the mesh, the support and the problem itself) from the scene path (~15 s serial).
+
+    Tolerances: the Newton stops at |R| <= 1e-10, so the energy (stationary) agrees to round-off and
+    the state, hence R and the shape error, to ~1e-9 (measured: 3e-16, 2e-9, 2e-9)."""
+    br = _load("bench_sheet2d_ribbon")
+    stored = next(r for r in (json.loads(line) for line in
+                              (ROOT / "benchmarks/results/sheet2d_ribbon/points.jsonl").read_text().splitlines()
+                              if line.strip())
+                  if (r["model"], r["ny"], r["h"]) == ("blended-free", 4, 0.01))
+    monkeypatch.setattr(br, "OUT", tmp_path / "points.jsonl")
+    br.series("blended-free", 4, [0.01], 1500)
+    (row,) = br.load()
+    assert (row["nx"], row["dofs"], row["start"], row["stable"]) == (stored["nx"], stored["dofs"], "sphere", True)
+    assert row["energy"] == pytest.approx(stored["energy"], rel=1e-11)
+    assert row["f1_exact"] == pytest.approx(stored["f1_exact"], rel=1e-14)  # the closed form, from the summary
+    assert row["f3A_exact"] == pytest.approx(stored["f3A_exact"], rel=1e-14)
+    for k in ("R", "shape_rms", "egregium_l2_y<0.9"):
+        assert row[k] == pytest.approx(stored[k], rel=1e-7), k
+    assert row["constraint"]["l2"] == pytest.approx(stored["constraint"]["l2"], rel=1e-7)
