@@ -128,9 +128,8 @@ def _ribbon(nx: int, ny: int):
     comm = MPI.COMM_SELF
     msh, _ = run.mesh_2d(sc, comm)
     P = run.sheet_problem(sc, msh, comm)
-    ref = SphereRibbon(sc.s0, sc.s, model=FREE_THICKNESS if sc.free_thickness else AREA_PRESERVING)
-    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=sc.start.perturbation, seed=sc.start.seed)
-    return P, ref
+    run.set_sheet_start(sc, P, comm)
+    return P, SphereRibbon(sc.s0, sc.s, model=FREE_THICKNESS if sc.free_thickness else AREA_PRESERVING)
 
 
 def _fresh_cache(tag: str) -> Path:

@@ -386,31 +386,42 @@ def _failure(step: int, parameter: str, value: float, err: Exception, last_good:
     return {"step": step, "parameter": parameter, "value": value, "reason": reason, "last_good_state": last_good}
 
 
+def set_sheet_start(sc: Scene, P, comm) -> str:
+    """Set a 2D problem's start as the scene says (without solving) and return its kind: ``sphere``
+    (the ribbon's closed-form zone, with the zone's own AL multiplier), ``econe``, ``surface`` — states
+    at the target activation — or ``flat`` (the reference, the start of a continuation in s), each
+    plus the seeded perturbation."""
+    start = _start_kind(sc)
+    pert = 1e-3 if sc.start.perturbation is None else sc.start.perturbation
+    seed = 2026 if sc.start.seed is None else sc.start.seed
+    if start == "surface":
+        P.set_start(surface_start(sc.start.path, comm), perturb=pert, seed=seed)
+    elif start == "sphere":
+        ref = _ribbon(sc)
+        P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=pert, seed=seed)
+        if P.constrained:  # the zone's own multiplier (λ = 0 made the second AL loop repeat the first: docs/performance.md)
+            P.lam.x.array[:] = ref.zone_multiplier(sc.h)
+            P.lam.x.scatter_forward()
+    elif start == "econe":
+        cone, n = _defect_cone(sc), sc.start.folds or 2
+        P.set_start(lambda x: cone.econe_shape(x[0], x[1], n).T, perturb=pert, seed=seed)
+    else:
+        P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=pert, seed=seed)
+    return start
+
+
 def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     """Start, continuation and certificate of a 2D problem; returns the run record."""
     from nemablend.solver import continuation as cont
     from nemablend.solver.newton import NewtonError
     from nemablend.solver.problem import last_solve
 
-    start = _start_kind(sc)
-    pert = 1e-3 if sc.start.perturbation is None else sc.start.perturbation
-    seed = 2026 if sc.start.seed is None else sc.start.seed
+    start = set_sheet_start(sc, P, comm)
     rec: dict = {"start": start, "steps": [], "failure": None}
     run = active_run(outdir)
     if run is not None:
         run.phase, run.start = "solve", start
     if start in ("sphere", "econe", "surface"):  # a given state at the target activation, no continuation
-        if start == "surface":
-            P.set_start(surface_start(sc.start.path, comm), perturb=pert, seed=seed)
-        elif start == "sphere":
-            ref = _ribbon(sc)
-            P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=pert, seed=seed)
-            if P.constrained:  # the zone's own multiplier (λ = 0 made the second AL loop repeat the first: docs/performance.md)
-                P.lam.x.array[:] = ref.zone_multiplier(sc.h)
-                P.lam.x.scatter_forward()
-        else:
-            cone, n = _defect_cone(sc), sc.start.folds or 2
-            P.set_start(lambda x: cone.econe_shape(x[0], x[1], n).T, perturb=pert, seed=seed)
         try:
             res = P.solve(sc.name)
         except NewtonError as err:
@@ -424,7 +435,6 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
             run.phase = "output"
         return rec
     # flat start at s = s0 (the stress-free reference: an exact equilibrium), continuation to the target
-    P.set_start(lambda x: np.vstack([x[0], x[1], 0 * x[0]]), perturb=pert, seed=seed)
     if sc.uniform_activation:
         param, name, target = P.s, "s", float(sc.s)
         P.s.value = sc.s0
