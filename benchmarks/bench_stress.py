@@ -256,14 +256,16 @@ def pending_keys(grid: list[dict], done: list[dict]) -> set[tuple]:
 
 def reproduce(grid: list[dict], stored: list[dict], every: int, comm=MPI.COMM_WORLD, log=print,
               model: str | None = None, region_prefix: str | None = None, done: list[dict] | None = None,
-              budget_s: float | None = None) -> tuple[list[dict], list[dict]]:
+              budget_s: float | None = None, s_max: float | None = None) -> tuple[list[dict], list[dict]]:
     """Re-run every ``every``-th stored run of ``grid`` (of ``model``, in a region starting with
-    ``region_prefix``; not those in ``done``; a multi-rank run with its rank-1 run) and compare: the new
+    ``region_prefix``, with a uniform target s ≤ ``s_max``; not those in ``done``; a multi-rank run with
+    its rank-1 run) and compare: the new
     rows, and one row per run with the stored and the new outcome and energy (a stored file stays valid
     if the code since gives the same)."""
     by_key = {run_key(r): r for r in stored}
     keys = [k for k in (run_key(resolved(b, row, sets)) for b, row, sets in runs(grid)) if k in by_key
-            and model in (None, k[2]) and by_key[k]["region"].startswith(region_prefix or "")][::every]
+            and model in (None, k[2]) and (by_key[k].get("region") or region(by_key[k])).startswith(region_prefix or "")
+            and (s_max is None or (isinstance(by_key[k]["s"], (int, float)) and by_key[k]["s"] <= s_max))][::every]
     keys += [(*k[:-1], 1) for k in keys if k[-1] > 1]
     rows = sweep(grid, comm, log=log, select=set(keys), done=done, budget_s=budget_s)
     out = []
@@ -408,6 +410,7 @@ def main(argv=None) -> int:
     ap.add_argument("--every", type=int, default=10, help="with --reproduce: the sampling step")
     ap.add_argument("--model", default=None, help="with --reproduce: only this model's runs")
     ap.add_argument("--region", default=None, help="with --reproduce: only runs whose region starts so (heating)")
+    ap.add_argument("--s-max", type=float, default=None, help="with --reproduce: only runs whose target s is at most this")
     ap.add_argument("--pending", action="store_true", help="no runs: list the runs of the grid not yet done")
     ap.add_argument("--budget", type=float, default=None, help="wall seconds after which no run is started")
     ap.add_argument("--last", type=int, default=None, help="only the last N blocks of the grid (a second process)")
@@ -438,7 +441,8 @@ def main(argv=None) -> int:
     if a.reproduce:
         new, rep = reproduce(grid, done_rows(a.reproduce), a.every, comm,
                              log=(lambda s: print(s, flush=True)) if comm.rank == 0 else (lambda s: None),
-                             model=a.model, region_prefix=a.region, done=done or None, budget_s=a.budget)
+                             model=a.model, region_prefix=a.region, done=done or None, budget_s=a.budget,
+                             s_max=a.s_max)
         if comm.rank == 0:
             diffs = [r["rel_diff"] for r in rep if r["rel_diff"] is not None]
             same = sum(r["outcome"] == r["outcome_stored"] for r in rep)

@@ -104,6 +104,8 @@ numpy_ops = SimpleNamespace(
     dim=lambda v: np.shape(v)[-1],
     mdim=lambda A: np.shape(A)[-1],
     identity=lambda d: np.eye(d),
+    minimum=np.minimum,
+    abs=np.abs,
 )
 
 
@@ -135,6 +137,8 @@ def _ufl_ops():
         dim=lambda v: ufl.shape(v)[-1],
         mdim=lambda A: ufl.shape(A)[-1],
         identity=ufl.Identity,
+        minimum=ufl.min_value,
+        abs=abs,
     )
 
 
@@ -169,6 +173,8 @@ def _sympy_ops():
         dim=lambda v: as_col(v).shape[0],
         mdim=lambda A: sp.Matrix(A).shape[1],
         identity=sp.eye,
+        minimum=sp.Min,
+        abs=sp.Abs,
     )
 
 
@@ -185,7 +191,7 @@ def ops_for(*args: Any) -> SimpleNamespace:
 
     Returns:
         A namespace with ``tr, det, inv, dot, matmul, inner, outer, transpose, sqrt, cross,
-        perp, pad3, dim, mdim, identity`` (and ``name``).
+        perp, pad3, dim, mdim, identity, minimum, abs`` (and ``name``).
     """
     if any(is_ufl(a) for a in args):
         if "ufl" not in _CACHE:

@@ -309,6 +309,39 @@ def bending_density_f3(C: Any, m: Any, H: Any, K: Any, a1hat: Any, s0: Any, s: A
     return f3
 
 
+def bending_margin(C: Any, m: Any, s0: Any, s: Any, model: str = AREA_PRESERVING) -> Any:
+    r"""The smallest value of f3/|B|² over curvature tensors B: f3's curvature part as a quadratic form.
+
+    At a point, f3 (:func:`bending_density_f3`, without its ``grad J`` terms) depends on the surface
+    only through the shape operator B in an orthonormal frame of the deformed tangent plane with the
+    deformed director n as first vector: H = tr B/2, K = det B, â1 = B₁₁. With B = [[p, q], [q, r]],
+    α = 1/J², J² = det C (α = 1 for the paper's model, on det C = 1), a² = m·Cm and
+
+    .. math:: c = \frac{3sJ^2/a^2 - s_0 a^2 - \operatorname{tr}C}{s+1},\quad
+              d = \frac{4sJ^2}{a^2(s+1)},\quad e = 6\alpha + c - d,
+
+    f3 = (2/(3J²)) [4α p² + 4α r² + e p r + (2α − c) q²]. In the coordinates (p, r, √2 q), whose norm
+    is |B|, its matrix has the eigenvalues 4α ± e/2 and (2α − c)/2, so
+
+    .. math:: \min_B \frac{f_3}{|B|^2} = \frac{2}{3J^2}\min\Big(4\alpha - \frac{|e|}{2},\ \alpha - \frac c2\Big).
+
+    Positive: f3 is positive definite in the curvature at this metric (bending costs energy in every
+    mode); negative: some curvature mode lowers the energy without bound — the two-term reduced
+    energy h f1 + h³ f3 is then not bounded below there. For s ≥ 0 on the stretching-optimal metric
+    the margin is positive; for s < 0 it is positive near the optimal metric and negative away from it
+    (docs/stress.md). Works on numpy, UFL and sympy arguments.
+    """
+    _check_model(model)
+    ops = ops_for(C, m, s0, s)
+    trC, a2, detC, _ = _invariants(C, m, ops)
+    J2 = 1 if model == AREA_PRESERVING else detC
+    alpha = 1 / J2
+    c = (3 * s * J2 / a2 - s0 * a2 - trC) / (s + 1)
+    d = 4 * s * J2 / (a2 * (s + 1))
+    e = 6 * alpha + c - d
+    return 2 * ops.minimum(4 * alpha - ops.abs(e) / 2, alpha - c / 2) / (3 * J2)
+
+
 def bending_optimum_on_negative_K(s0: float, s: float, model: str = AREA_PRESERVING) -> dict:
     """The pointwise minimum of f3 on the stretching-optimal metric of a director with κ = 1 when
     s < s0 (so K = (λ1² − λ1⁻²)/√det C < 0: the heated ribbon) and s > 0.

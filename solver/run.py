@@ -1091,6 +1091,16 @@ def _report_2d(sess: "Session", sc: Scene, rec: dict, timer: Timer, outdir: Path
                 extra["theorema_egregium"] = {"all": eg[0.0], "y<0.9": eg[0.1]}
         if converged and P.bending and _heated_ribbon(sc):
             extra["interior_geometry"] = _heated_ribbon_geometry(sc, P)
+        if P.bending and _negative_activation(sc, msh):
+            from nemablend.solver.sheet2d import bending_margin
+
+            extra["bending_margin"] = bm = bending_margin(P)
+            if rec["failure"] is not None and bm["negative_area_fraction"] > 0:
+                rec["failure"]["diagnosis"] = (
+                    f"at the last state f3 is not positive definite in the curvature on "
+                    f"{100 * bm['negative_area_fraction']:.3g} % of the sheet (min f3/|B|^2 = {bm['min_cell_midpoint']:.3g}): "
+                    "for s < 0 the reduced energy is not bounded below away from its optimal metric "
+                    "(docs/stress.md); start nearer it (the flat start with continuation in s) or use the 3D model")
         if outdir is not None:
             output.write_midsurface_csv(outdir, ref_xy, def_xyz, comm=comm, gathered=True)
             files["midsurface"] = "midsurface.csv"
@@ -1127,6 +1137,16 @@ def _report_2d(sess: "Session", sc: Scene, rec: dict, timer: Timer, outdir: Path
 #: margin of the heated ribbon's interior box from every edge (the free edges relax over √(hR) ≈ 0.15
 #: at h = 0.01, R = |K|^(-1/2) ≈ 2.3; the director is singular at the top edge)
 HEATED_MARGIN = 0.2
+
+
+def _negative_activation(sc: Scene, msh) -> bool:
+    """Whether s < 0 somewhere on the sheet (uniform s, or the field at the vertices): where the reduced
+    bending energy can lose its definiteness (:func:`~nemablend.solver.sheet2d.bending_margin`)."""
+    if sc.uniform_activation:
+        return float(sc.s) < 0
+    x = msh.geometry.x
+    lo = activation_range(sc, x)[0] if len(x) else np.inf
+    return msh.comm.allreduce(lo, op=MPI.MIN) < 0
 
 
 def _heated_ribbon(sc: Scene) -> bool:

@@ -823,6 +823,28 @@ def egregium_norms(P: Sheet2D, lambda1: float, exclude_top: float | Sequence[flo
     return out[exclude_top] if np.isscalar(exclude_top) else out
 
 
+def bending_margin(P: Sheet2D) -> dict:
+    """Where the computed sheet's f3 is positive definite in the curvature, at its own metric C.
+
+    :func:`forms.energies.bending_margin` (min over curvature tensors B of f3/|B|², a closed form in
+    C, m, s₀, s) at the current state: its minimum at the cell midpoints and the area fraction where it
+    is negative (by the energy's quadrature rule). A negative margin means the reduced energy h f1 +
+    h³ f3 is not bounded below near that metric (for s < 0 away from the optimal metric, and for the
+    paper's model at strong heating even on it: docs/stress.md). One Expression and one form.
+    """
+    G = ufl.grad(P.y)
+    C = ufl.dot(G.T, G)
+    mg = energies.bending_margin(C, P.m, P.s0, P.s_ufl, model=P.energy_model)
+    neg = ufl.conditional(ufl.lt(mg, 0.0), 1.0, 0.0)
+    area, frac = assemble_scalars(P.msh, [1.0 + 0 * P.x[0], neg], P.dx, P.comm)
+    V0 = compat.function_space(P.msh, "DG", 0)
+    w = dolfinx.fem.Function(V0)
+    compat.interpolate(w, mg)
+    n = V0.dofmap.index_map.size_local
+    lo = P.comm.allreduce(float(w.x.array[:n].min(initial=np.inf)), op=MPI.MIN)
+    return {"min_cell_midpoint": lo, "negative_area_fraction": float(frac / area)}
+
+
 def interior_geometry(P: Sheet2D, lambda1: float | None, box: tuple[float, float, float, float],
                       metric_scale: float = 1.0) -> dict:
     """Curvature and director angle of the solution in the box ``(x0, x1, y0, y1)`` of the reference,

@@ -44,7 +44,7 @@ def test_bounded_extension_equals_the_paper_where_it_holds_and_is_bounded_below(
     assert paper[0] == pytest.approx(9.0) and paper[2] < paper[1] < 0  # 9, -22.5, -293
 
 
-def test_heating_the_paper_model_below_minus_six_tenths_converges():
+def test_heating_the_paper_model_below_minus_six_tenths_converges(tmp_path):
     """The sweep's reproducer (ribbon segment 3 × 1 on 12 × 4 cells, h = 0.05, s₀ = 0 → s = −0.9 in one
     continuation step): it stopped at s = −0.59 with the shift limit; now it reaches s = −0.9, certified
     stable, with its energy above the lower bound h f₁,min |S| (f₁ ≥ f₁,min pointwise on the constraint,
@@ -55,8 +55,19 @@ def test_heating_the_paper_model_below_minus_six_tenths_converges():
     sc = scn.load("ribbon-segment", ["model=2d-blended", "s0=0", "s=-0.9", "h=0.05", "domain.cells=[12, 4]",
                                      "continuation.step=1.0", "solver.verbose=false", "output.fields=false",
                                      "output.png=false"])
-    s = run.solve(sc).summary
+    s = run.solve(sc, tmp_path / "flat").summary
     assert s["converged"] and s["stable"], s["failure"]
     bound = 0.05 * float(min_stretching_density(0.0, -0.9, AREA_PRESERVING)) * 3.0
     assert s["energy"]["total"] > bound * (1 - 1e-4), (s["energy"], bound)
     assert s["constraint_residual"]["projected_max"] <= 1e-9
+    # near its optimal metric (margin 2.56 there) the converged sheet's f3 stays positive definite
+    assert s["bending_margin"]["negative_area_fraction"] == 0.0 and s["bending_margin"]["min_cell_midpoint"] > 0
+    # the same state read back as an interpolated surface leaves the metric and runs off (docs/stress.md):
+    # the failure says where f3 lost its definiteness (measured: 99 % of the sheet, min f3/|B|² = −12.8)
+    import dataclasses
+
+    restart = dataclasses.replace(sc, start=dataclasses.replace(sc.start, kind="surface",
+                                                                path=str(tmp_path / "flat" / "midsurface.csv")))
+    r = run.solve(restart).summary
+    assert not r["converged"], "the restart converged: the diagnosis needs another failing case"
+    assert r["bending_margin"]["negative_area_fraction"] > 0.5 and "not positive definite" in r["failure"]["diagnosis"]
