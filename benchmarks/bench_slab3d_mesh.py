@@ -1,12 +1,16 @@
 """Locking or edge layer? In-plane mesh study of the 3D slab (uniform vs graded) beside the 2D free-thickness model.
 
-Scene: the ribbon segment [0, L]×[0, 1] (L = 3), s₀ = 1/2 → s = 1, h = 0.01; 3D: P2, 1 layer, q = 2, AL
-κ = 10³, sphere start (``solver.slab3d``); 2D: ``Sheet2D`` model "blended-free" (P2 C⁰-IP) on the same
-segment and h (``solver.slab3d.sheet2d_ribbon``). Meshes: structured grids, uniform (``size``) or
-graded toward the four free edges (``meshes.graded_levels``: spacing ``edge`` at the edges growing
-linearly to ``size`` at distance ``glen``; in x and in y: anisotropic cells along the edges), and
-unstructured gmsh meshes, uniform (``gmsh``) or isotropically graded by the same size law of the
-distance to ∂S (``gmsh-graded``).
+Scene: the ribbon segment [0, L]×[0, 1] (L = 3), s₀ = 1/2 → s = 1, h = 0.01 (the built-in scene
+``ribbon-segment``); every configuration is a scene solved by the one path (``solver.run.Session``):
+3D (model ``3d``): P2, 1 layer, q = 2, AL κ = 10³, sphere start unless given; 2D (model
+``2d-blended-free``, P2, the curvature discretisation ``curv``) on the same segment and h. Meshes
+(scene keys ``domain.mesh``, ``domain.size``, ``domain.edge_size``, ``domain.grading_length``):
+structured grids, uniform (``size``) or graded toward the four free edges (spacing ``edge`` at the
+edges growing linearly to ``size`` at distance ``glen``; in x and in y: anisotropic cells along the
+edges), and unstructured gmsh meshes, uniform (``gmsh``) or isotropically graded by the same size law
+of the distance to ∂S (``gmsh-graded``). The lift2d start's 2D sheet is the scene path's
+(``discretisation.size2d``, default the slab's size; on a graded scene it is graded too, which the
+problem-level driver used before the scene path did not do).
 
 Radii, all from least-squares sphere fits (``solver.diagnostics.fit_sphere``):
 
@@ -77,76 +81,87 @@ def radii(P: np.ndarray, Y: np.ndarray, L: float) -> dict:
     return {"R_grid": g["radius"], "rms_grid": g["rms"], "R_core": c["radius"], "rms_core": c["rms"]}
 
 
-def levels(c: dict):
-    from nemablend import meshes
+def scene_of(c: dict):
+    """The scene of one configuration: the ribbon segment [0, L]×[0, 1], 3D slab or 2D free-thickness sheet."""
+    from nemablend.solver import scene as scn
 
-    if c["mesh"] != "graded":
-        return None, None
-    return (meshes.graded_levels(c["L"], c["size"], c["edge"], c["glen"]),
-            meshes.graded_levels(1.0, c["size"], c["edge"], c["glen"]))
-
-
-def size_field(c: dict):
-    """Isotropic grading for gmsh: size edge + (size − edge)·d/glen (capped at size), d = distance to ∂S."""
-    L, sz, e, g = c["L"], c["size"], c["edge"], c["glen"]
-    return lambda x, y: min(sz, e + (sz - e) * max(min(x, L - x, y, 1.0 - y), 0.0) / g)
+    if c["mesh"] not in ("uniform", "graded", "gmsh", "gmsh-graded"):
+        raise SystemExit(f"mesh={c['mesh']!r}: uniform | graded | gmsh | gmsh-graded")
+    sets = [f"h={c['h']}", f"domain.length={float(c['L'])}", f"domain.size={float(c['size'])}",
+            f"domain.mesh={'gmsh' if c['mesh'].startswith('gmsh') else 'structured'}",
+            "solver.verbose=true", "output.fields=false", "output.png=false"]
+    if "graded" in c["mesh"]:
+        sets += [f"domain.edge_size={float(c['edge'])}", f"domain.grading_length={float(c['glen'])}"]
+    if c["model"] == "3d":
+        sets += ["model=3d", f"discretisation.degree={int(c['degree'])}", f"discretisation.quadrature={int(c['q'])}",
+                 f"discretisation.layers={int(c['layers'])}", f"discretisation.kappa={float(c['kappa'])}",
+                 f"start.kind={c['start']}"]
+        if c["start"] == "lift2d":  # size2d = 0: the slab's own in-plane size
+            sets.append(f"discretisation.size2d={float(c.get('size2d') or c['size'])}")
+    elif c["model"] == "2d":
+        if c["start"] != "sphere":
+            raise SystemExit("the 2D runs start from the ribbon's closed-form zone (start=sphere)")
+        sets += ["model=2d-blended-free", "solver.max_it=400", "start.kind=sphere",
+                 f"discretisation.curvature={'auto' if c['curv'] == 'default' else c['curv']}"]
+    else:
+        raise SystemExit(f"model={c['model']!r}: 3d | 2d")
+    return scn.load("ribbon-segment", sets)
 
 
 def run_3d(c: dict) -> dict:
-    from nemablend.solver.slab3d import SlabOptions, ribbon_problem
-    from nemablend.solver.lift import solve_ribbon
+    from nemablend.solver import run
 
     t0 = time.perf_counter()
-    opts = SlabOptions(h=c["h"], degree=int(c.get("degree", 2)), quadrature=int(c.get("q", 2)), verbose=True,
-                       prefix="meshbench_", kappa=float(c.get("kappa", 1000.0)))
-    if c["mesh"] in ("gmsh", "gmsh-graded"):
-        prob = ribbon_problem(c["L"], c["size"], int(c["layers"]), opts, kind="gmsh",
-                              size_field=size_field(c) if c["mesh"] == "gmsh-graded" else None)
-    else:
-        xl, yl = levels(c)
-        prob = ribbon_problem(c["L"], c["size"], int(c["layers"]), opts, x_levels=xl, y_levels=yl)
-    t_setup = time.perf_counter() - t0
-    run = solve_ribbon(prob, c["start"], lift2d_size=c.get("size2d") or None)
-    d, _, _ = prob.diagnostics(ribbon_ends=(0.0, c["L"]))
-    P = grid_points(c["L"])
-    Y = P * np.array([1, 1, 0]) + prob.eval(prob.u, P)
-    rec = {"dofs": d["dofs"]["u"], "setup_s": t_setup, "solve_s": run["wall_time_solve"],
-           "newton_iterations": run["newton_iterations"], "al_outer": run["al_outer_iterations"],
-           "stable": run["stable"], "energy": d["energy"]["total"], "R_vert": d["midsurface"]["sphere_radius"],
-           "rms_vert": d["midsurface"]["sphere_rms"], "end_gap": d["midsurface"]["end_gap"],
-           "negative_eigenvalues": run["negative_eigenvalues"],
-           "constraint_centroid_max": d["constraint_residual"]["centroid_max"], **radii(P, Y, c["L"]),
-           "newton_iterations_per_step": run["newton_iterations_per_step"],
-           **{k: run[k] for k in ("sheet2d", "lift", "wall_time_3d_solve") if k in run}}
-    prob.destroy()
+    with run.Session(scene_of(c)) as S:
+        t_setup = time.perf_counter() - t0
+        s = S.solve().summary
+        if not s["converged"]:
+            raise SystemExit(f"the 3D solve failed: {s['failure']}")
+        P = grid_points(c["L"])
+        Y = P * np.array([1, 1, 0]) + S.problem.eval(S.problem.u, P)  # the FE field at fixed points
+    mid, its, w = s["midsurface"], s["newton_iterations"], s["wall_time_s"]
+    rec = {"dofs": s["dofs"]["u"], "setup_s": t_setup, "solve_s": w["solve"],
+           "newton_iterations": its["total"], "al_outer": s["al_outer_iterations"],
+           "stable": s["stable"], "energy": s["energy"]["total"], "R_vert": mid["sphere_radius"],
+           "rms_vert": mid["sphere_rms"], "end_gap": mid["end_gap"],
+           "negative_eigenvalues": s["negative_eigenvalues"],
+           "constraint_centroid_max": s["constraint_residual"]["max"], **radii(P, Y, c["L"]),
+           "newton_iterations_per_step": [st["newton_iterations"] for st in its["per_step"]],
+           "scene_key": s["scene"]["key"]}
+    if "start_sheet2d" in s:  # the lift2d start's 2D solve (its wall time includes its set-up)
+        s2 = s["start_sheet2d"]
+        rec["sheet2d"] = {k: s2[k] for k in ("model", "cells", "dofs", "newton_iterations", "stable", "energy")}
+        curv = s["scene"]["resolved"]["discretisation"]["curvature"]
+        curv = "lifted" if curv == "auto" else curv  # the lift's 2D sheet is P2, whose auto is the lifted Hessian
+        rec["sheet2d"].update({"curvature": curv, "wall_time_setup": 0.0, "wall_time_solve": s2["wall_time_solve"]})
+        rec["lift"] = s2["lift"]
+        rec["wall_time_3d_solve"] = w["solve"] - s2["wall_time_solve"] - s2["lift"]["wall_time"]
     return rec
 
 
 def run_2d(c: dict) -> dict:
     from mpi4py import MPI
 
-    from nemablend import compat
-    from nemablend.solver.diagnostics import fit_sphere
-    from nemablend.solver.output import vertex_values, gather_rows
+    from nemablend.solver import run
+    from nemablend.solver.problem import last_solve
     from nemablend.solver.slab3d import eval_on_other_mesh
-    from nemablend.solver.lift import sheet2d_ribbon
 
     comm = MPI.COMM_WORLD
-    xl, yl = levels(c)
-    P2, rec2 = sheet2d_ribbon(c["L"], c["h"], 0.5, 1.0, c["size"], comm=comm, prefix="meshbench2d_",
-                              x_levels=xl, y_levels=yl, curvature=None if c["curv"] == "default" else c["curv"])
-    pts = grid_points(c["L"])
-    Y = eval_on_other_mesh(P2.y, pts, comm)
-    _, yv = vertex_values(P2.y)
-    yv = gather_rows(yv, comm)
-    Rv = comm.bcast(fit_sphere(yv)["radius"] if comm.rank == 0 else None, root=0)
-    rec = {"dofs": rec2["dofs"], "setup_s": rec2["wall_time_setup"], "solve_s": rec2["wall_time_solve"],
-           "newton_iterations": rec2["newton_iterations"], "al_outer": rec2["outer_loops"], "stable": rec2["stable"],
-           "energy": rec2["energy"], "R_vert": Rv, "cells": rec2["cells"], "curvature2d": rec2["curvature"],
-           **radii(pts, Y, c["L"])}
-    P2.destroy()
-    _ = compat
-    return rec
+    t0 = time.perf_counter()
+    with run.Session(scene_of(c), comm) as S:
+        t_setup = time.perf_counter() - t0
+        s = S.solve().summary
+        if not s["converged"]:
+            raise SystemExit(f"the 2D solve failed: {s['failure']}")
+        pts = grid_points(c["L"])
+        Y = eval_on_other_mesh(S.problem.y, pts, comm)  # the FE field at fixed points
+        outer, curv = len(last_solve(S.problem.history)), S.problem.curvature
+    w = s["wall_time_s"]
+    return {"dofs": s["dofs"]["y"], "setup_s": t_setup, "solve_s": w["solve"],
+            "newton_iterations": s["newton_iterations"]["total"], "al_outer": outer, "stable": s["stable"],
+            "energy": s["energy"]["total"], "R_vert": s["midsurface"]["sphere_radius"],
+            "cells": s["mesh"].get("cells"), "curvature2d": curv, **radii(pts, Y, c["L"]),
+            "scene_key": s["scene"]["key"]}
 
 
 def report() -> None:
@@ -183,7 +198,7 @@ def report() -> None:
             if "sheet2d" in r:
                 s2 = r["sheet2d"]
                 print(f"{'':>8} lift2d: 2D ({s2.get('curvature', 'c0ip')}) {s2['dofs']} dofs, {s2['newton_iterations']} Newton its "
-                      f"({s2['outer_loops']} outer loops), {s2['wall_time_setup'] + s2['wall_time_solve']:.1f} s; "
+                      f"({s2.get('outer_loops', '-')} outer loops), {s2.get('wall_time_setup', 0.0) + s2['wall_time_solve']:.1f} s; "
                       f"lift {r['lift']['wall_time']:.2f} s; 3D Newton {r['newton_iterations']} its, "
                       f"{r['wall_time_3d_solve']:.1f} s")
             if len(r.get("newton_iterations_per_step", [])) > 1:
