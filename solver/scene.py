@@ -495,8 +495,9 @@ def validate(sc: Scene) -> Scene:
         _check_surface(sc)
     elif st.path:
         _fail("start.path", st.path, "is the mid-surface of the surface start (start.kind = \"surface\")")
-    if st.kind == "lift2d" and sc.model != "3d":
-        _fail("start.kind", st.kind, "lift2d (a 2D solve lifted into the slab) is a start of model 3d")
+    if st.kind == "lift2d" and sc.model not in ("3d", "3d-area"):
+        _fail("start.kind", st.kind, "lift2d (a 2D solve lifted into the slab) is a start of model 3d "
+              "(and of 3d-area on the ribbon)")
     _choice("support.kind", sc.support.kind, SUPPORTS)
     if sc.support.kind == "ends":
         if d.kind not in ("ribbon", "rectangle"):
@@ -521,8 +522,13 @@ def validate(sc: Scene) -> Scene:
         if q.layers % 2:
             _fail("discretisation.layers", q.layers, "model 3d-area constrains the mid-surface, a plane of element "
                   "faces: give an even number of layers (2)")
-        if st.kind not in ("auto", "flat"):
-            _fail("start.kind", st.kind, "model 3d-area starts flat (auto or flat)")
+        if st.kind not in ("auto", "flat", "lift2d"):
+            _fail("start.kind", st.kind, "model 3d-area starts flat (auto or flat) or from the paper's 2D model "
+                  "lifted (lift2d)")
+        if st.kind == "lift2d" and not (d.kind == "ribbon" and m.kind == "ribbon" and sc.uniform_activation
+                                        and sc.s > sc.s0):
+            _fail("start.kind", st.kind, "the lift2d start of model 3d-area lifts the paper's 2D model from the "
+                  "ribbon's closed-form zone (ribbon domain and director, uniform s > s0)")
     if sc.is3d and d.kind == "ribbon" and d.cells is not None:
         _fail("domain.cells", d.cells, "3D slabs are sized by domain.size (structured prisms split into tetrahedra)")
     return sc
