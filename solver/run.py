@@ -460,14 +460,21 @@ def surface_start(path: str, comm) -> Callable:
 
 
 def _lift2d(sc: Scene, prob, comm) -> dict:
-    """The lift2d start of a 3D ribbon: the scene's 2D free-thickness sheet on the same S and h (P2,
-    lifted Hessian, sphere start), solved by this same path and lifted through the thickness with the
-    local free-thickness stretch (:meth:`SlabProblem.start_from_sheet`)."""
+    """The lift2d start of a 3D ribbon: the scene's 2D sheet on the same S and h (P2, lifted Hessian,
+    sphere start), solved by this same path and lifted through the thickness with the local
+    free-thickness stretch (:meth:`SlabProblem.start_from_sheet`). The sheet is the 2D model the slab
+    approaches: the free-thickness model for ``3d``, the paper's area-preserving model (``2d-blended``,
+    its own AL tolerance, the 2D default) for ``3d-area``, whose lift then has stretch 1/|a| ≈ 1 and the
+    constrained slab's homogeneous multipliers (:meth:`AreaSlabProblem.start_from_sheet`)."""
     size2d = sc.discretisation.size2d or 0.07
-    sub = dataclasses.replace(sc, model="2d-blended-free", name=f"{sc.name}-lift2d",
+    area = sc.model == "3d-area"
+    model2d = "2d-blended" if area else "2d-blended-free"
+    # the 3D scene's al_tol is the slab's (det F = 1): the paper's 2D model keeps the 2D default
+    solver = dataclasses.replace(sc.solver, max_it=400, verbose=False, **({"al_tol": None} if area else {}))
+    sub = dataclasses.replace(sc, model=model2d, name=f"{sc.name}-lift2d",
                               domain=dataclasses.replace(sc.domain, size=size2d, cells=None, mesh="structured"),
                               discretisation=dataclasses.replace(sc.discretisation, degree=2, quadrature=None),
-                              solver=dataclasses.replace(sc.solver, max_it=400, verbose=False),
+                              solver=solver,
                               start=dataclasses.replace(sc.start, kind="sphere", perturbation=None, seed=None))
     t0 = time.perf_counter()
     msh, info = mesh_2d(sub, comm)
@@ -479,7 +486,7 @@ def _lift2d(sc: Scene, prob, comm) -> dict:
     res = rec["result"]
     t1 = time.perf_counter()
     lift = prob.start_from_sheet(P.y)
-    out = {"model": "2d-blended-free", "cells": info.get("cells"), "dofs": P.dofs()["y"],
+    out = {"model": model2d, "cells": info.get("cells"), "dofs": P.dofs()["y"],
            "newton_iterations": res.iterations, "stable": res.stable, "energy": P.energies()["total"],
            "wall_time_solve": t1 - t0, "lift": {**lift, "wall_time": time.perf_counter() - t1}}
     P.destroy()
