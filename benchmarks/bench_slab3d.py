@@ -95,9 +95,15 @@ def ufl_degree_report() -> str:
     from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
     from ufl.algorithms.apply_derivatives import apply_derivatives
 
-    from nemablend.solver.slab3d import SlabOptions, ribbon_problem
+    from mpi4py import MPI
 
-    prob = ribbon_problem(1.0, 0.5, 1, SlabOptions(degree=2, verbose=False, prefix="est_"))  # P2 and P3: the same estimates
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    # a 1 x 1 segment, size 0.5, 1 layer, P2 (P2 and P3: the same estimates); only its forms are used
+    sc = scn.load("ribbon-segment", ["model=3d", "domain.length=1.0", "domain.size=0.5", "discretisation.layers=1",
+                                     "discretisation.degree=2", "solver.verbose=false"])
+    prob = run.slab_problem(run.resolve(sc), MPI.COMM_WORLD, prefix="est_")
     low = lambda e: apply_derivatives(apply_algebra_lowering(e))  # noqa: E731
     v, du = ufl.TestFunction(prob.V), ufl.TrialFunction(prob.V)
     R = ufl.derivative(prob.W * ufl.dx, prob.u, v)
