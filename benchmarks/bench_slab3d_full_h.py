@@ -1,15 +1,24 @@
 """The full ribbon in 3D at small h by continuation: starts other than a direct lift2d.
 
-Scene: the paper's ribbon [0, ℓ]×[0, 1], ℓ = 10.8828, s₀ = 1/2 → s = 1, P3 (``SlabOptions()`` defaults:
-degree 3, q = 4, κ = 10³), 1 layer, structured uniform mesh (``ribbon_problem``). Why: from the lifted 2D
-solution at h = 0.005 the first AL loop of the size-0.2 slab was still crawling after 146 Newton its
-(``docs/solver3d.md``). Two other starts are measured here:
+Scene: the paper's ribbon [0, ℓ]×[0, 1] (the built-in scene ``ribbon``, ℓ = 10.8828), s₀ = 1/2 → s = 1,
+model ``3d``, P3 (the scene defaults: degree 3, q = 4, κ = 10³), 1 layer, structured uniform mesh of
+in-plane size ``--size``. Every problem is built from that scene (``solver.run``). Why: from the
+lifted 2D solution at h = 0.005 the first AL loop of the size-0.2 slab was still crawling after 146
+Newton its (``docs/solver3d.md``). Other starts are measured here:
 
-* ``--hcont H0 STEP``: solve at h = H0 first (lift2d start, 2D on ``--size2d``), then continue in h
-  (``SlabProblem.continuation_h``) to ``--h`` with first step STEP (adaptive); one record per converged h;
+* ``--hcont H0 STEP``: a ``run.Session`` of the scene at h = H0, solved from its lift2d start (2D on
+  ``--size2d``), then solved again at H0 − STEP, H0 − 2·STEP, … and ``--h`` (``Session.solve(h=...)``:
+  continuation in h from the state held, each step halved if it fails); one record per solved h.
+  (The problem-level ``continuation_h`` used before grew its steps after fast ones; the session
+  solves every listed h. ``--base-state`` is not available here: a session starts as its scene says.)
 * ``--from-state FILE``: a converged slab state of another in-plane size (saved by this script with
   ``--save``) interpolated onto this mesh (point evaluation, ``eval_on_other_mesh``: u at the P3 nodes,
-  the DG0 multiplier at the cell midpoints), moved rigidly onto the 3-2-1 support, then ``solve_step``.
+  the DG0 multiplier at the cell midpoints), moved rigidly onto the 3-2-1 support, then one AL solve;
+  the two slabs are the scene's at the two sizes (``run.slab_problem``).
+* ``--hlist H1,H2,...`` with ``--base-state``: own h-steps from a saved state with a predictor (the
+  fibres rescaled, or the secant of two saved states), on the scene's slab (``run.slab_problem``).
+* ``--sheet2d NY``: the 2D free-thickness model (scene ``ribbon``, model ``2d-blended-free``, lifted
+  Hessian, NY cells across) solved from the closed-form zone.
 
 Each record (one JSON line, appended to ``benchmarks/results/slab3d/full_ribbon.jsonl`` or
 ``$NEMABLEND_MESH_BENCH``) has the fields of ``bench_slab3d_mesh.py`` (so its ``--report`` reads them)
@@ -37,10 +46,22 @@ RESULTS = Path(os.environ.get("NEMABLEND_MESH_BENCH", ROOT / "benchmarks" / "res
 ELL = 10.882796185405308
 
 
-def make_problem(size: float, h: float, layers: int = 1, prefix: str = "fullh_"):
-    from nemablend.solver.slab3d import SlabOptions, ribbon_problem
+def scene_of(size: float, h: float, layers: int = 1, size2d: float = 0.07, sets: tuple = ()):
+    """The full ribbon as a 3D scene (lift2d start, the 2D sheet on ``size2d``; ``sets``: more scene keys)."""
+    from nemablend.solver import scene as scn
 
-    return ribbon_problem(ELL, size, layers, SlabOptions(h=h, verbose=True, prefix=prefix))
+    return scn.load("ribbon", [f"h={h}", "model=3d", f"domain.size={size}", f"discretisation.layers={layers}",
+                               "start.kind=lift2d", f"discretisation.size2d={size2d}", "solver.verbose=true",
+                               "output.fields=false", "output.png=false", *sets])
+
+
+def make_problem(size: float, h: float, layers: int = 1, prefix: str = "fullh_"):
+    """The scene's slab alone (``run.slab_problem``), for the modes that set its state themselves."""
+    from mpi4py import MPI
+
+    from nemablend.solver import run
+
+    return run.slab_problem(run.resolve(scene_of(size, h, layers)), MPI.COMM_WORLD, prefix=prefix)
 
 
 def save_state(prob, path: str) -> None:
@@ -110,37 +131,32 @@ def run_sheet2d(ny: int, h: float) -> dict:
 
     from bench_slab3d_mesh import grid_points, radii
     from nemablend.forms import SphereRibbon, min_stretching_density
-    from nemablend.solver.diagnostics import end_gap, fit_sphere
-    from nemablend.solver.newton import NewtonOptions
-    from nemablend.solver.output import gather_rows, vertex_values
-    from nemablend.solver.sheet2d import Sheet2D, Sheet2DOptions, ribbon_mesh, ribbon_support
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
     from nemablend.solver.slab3d import eval_on_other_mesh
 
     comm = MPI.COMM_WORLD
     ref = SphereRibbon(0.5, 1.0, model="free-thickness")
     nx = 2 * int(round(ref.ell * ny / 2))
-    msh = ribbon_mesh(comm, ref.ell, nx, ny)
-    P = Sheet2D(msh, Sheet2DOptions(model="blended-free", h=h, curvature="lifted", prefix=f"fullh2d_{ny}_",
-                                    newton=NewtonOptions(max_it=400, verbose=True)), support=ribbon_support(ref.ell))
-    P.set_start(lambda x: ref.shape(x[0], x[1]).T, perturb=1e-3, seed=2026)
-    t0 = time.perf_counter()
-    res = P.solve(f"2d {nx}x{ny} h={h}")
-    wall = time.perf_counter() - t0
-    xv, yv = vertex_values(P.y)
-    xv, yv = gather_rows(xv, comm), gather_rows(yv, comm)
-    pts = grid_points(ref.ell)
-    Yg = eval_on_other_mesh(P.y, pts, comm)
-    fs = fit_sphere(yv)
-    E = P.energies()["total"]
+    sc = scn.load("ribbon", [f"h={h}", "model=2d-blended-free", f"domain.cells=[{nx}, {ny}]",
+                             "discretisation.curvature=lifted", "start.kind=sphere", "solver.max_it=400",
+                             "solver.verbose=true", "output.fields=false", "output.png=false"])
+    with run.Session(sc, comm) as S:
+        s = S.solve().summary
+        if not s["converged"]:
+            raise SystemExit(f"the 2D solve failed: {s['failure']}")
+        pts = grid_points(ref.ell)
+        Yg = eval_on_other_mesh(S.problem.y, pts, comm)  # the FE field at fixed points
+    mid = s["midsurface"]
+    E = s["energy"]["total"]
     f1 = float(min_stretching_density(0.5, 1.0, "free-thickness"))
-    rec = {"config": {"model": "2d", "mesh": "uniform", "size": 1.0 / ny, "L": ref.ell, "h": h, "curv": "lifted",
-                      "cells": [nx, ny], "start": "sphere"},
-           "dofs": P.dofs()["y"], "setup_s": 0.0, "solve_s": wall, "newton_iterations": res.iterations, "al_outer": 1,
-           "stable": res.stable, "negative_eigenvalues": res.negative_eigenvalues, "energy": E,
-           "energy_excess": E - h * f1 * ref.ell, "R_vert": fs["radius"], "rms_vert": fs["rms"],
-           "end_gap": end_gap(xv[:, :2], yv, 0.0, ref.ell), "curvature2d": "lifted", **radii(pts, Yg, ref.ell)}
-    P.destroy()
-    return rec
+    return {"config": {"model": "2d", "mesh": "uniform", "size": 1.0 / ny, "L": ref.ell, "h": h, "curv": "lifted",
+                       "cells": [nx, ny], "start": "sphere"},
+            "dofs": s["dofs"]["y"], "setup_s": 0.0, "solve_s": s["wall_time_s"]["solve"],
+            "newton_iterations": s["newton_iterations"]["total"], "al_outer": 1,
+            "stable": s["stable"], "negative_eigenvalues": s["negative_eigenvalues"], "energy": E,
+            "energy_excess": E - h * f1 * ref.ell, "R_vert": mid["sphere_radius"], "rms_vert": mid["sphere_rms"],
+            "end_gap": mid["end_gap"], "curvature2d": "lifted", **radii(pts, Yg, ref.ell), "scene_key": s["scene"]["key"]}
 
 
 def record(prob, cfg: dict, extra: dict) -> dict:
@@ -204,8 +220,6 @@ def main() -> None:
     ap.add_argument("--max-it", type=int, default=None, help="Newton max_it (default SlabOptions')")
     a = ap.parse_args()
 
-    from nemablend.solver.lift import solve_ribbon
-
     base = {"model": "3d", "mesh": "uniform", "size": a.size, "L": ELL, "degree": 3, "q": 4, "layers": a.layers,
             "kappa": 1000.0, "size2d": a.size2d}
     t0 = time.perf_counter()
@@ -258,49 +272,52 @@ def main() -> None:
             prev = cur
         prob.destroy()
     elif a.hcont:
-        h0, step = a.hcont
-        prob = make_problem(a.size, h0, a.layers)
-        if a.max_it:
-            prob.newton.opts.max_it = a.max_it
-        setup = time.perf_counter() - t0
+        from nemablend.solver import run
+
         if a.base_state:
-            load_state(prob, a.base_state)
-            print(f"loaded {a.base_state}: E = {prob.energies()['total']:.12e}", flush=True)
-        else:
-            t1 = time.perf_counter()
-            run = solve_ribbon(prob, "lift2d", lift2d_size=a.size2d)
-            if a.save:
-                save_state(prob, f"{a.save}_h{h0:g}.npz")
-            safe_record(prob, {**base, "start": "lift2d"},
-                         {"setup_s": setup, "solve_s": run["wall_time_solve"], "newton_iterations": run["newton_iterations"],
-                          "al_outer": run["al_outer_iterations"], "stable": run["stable"],
-                          "negative_eigenvalues": run["negative_eigenvalues"], "al_newton_its": al_its(prob, "lift2d"),
-                          "wall_step_s": time.perf_counter() - t1,
-                          **{k: run[k] for k in ("sheet2d", "lift", "wall_time_3d_solve") if k in run}})
-        tprev = [time.perf_counter()]
-        hprev = [float(prob.h.value)]
-        al0 = [prob.al_iterations]
-
-        def on_success(h, res):
-            now = time.perf_counter()
-            if a.save:
-                save_state(prob, f"{a.save}_h{h:g}.npz")
-            safe_record(prob, {**base, "start": f"hcont from {hprev[0]:g}", "hcont_from": h0, "hcont_step0": step},
-                         {"setup_s": 0.0, "solve_s": now - tprev[0], "newton_iterations": res.iterations,
-                          "al_outer": prob.al_iterations - al0[0], "stable": res.stable,
-                          "negative_eigenvalues": res.negative_eigenvalues,
-                          "al_newton_its": al_its(prob, f"h={h:.4g}"), "wall_step_s": now - tprev[0]})
-            tprev[0] = time.perf_counter()
-            hprev[0] = h
-            al0[0] = prob.al_iterations
-
-        if abs(a.h - h0) <= 1e-14:  # the lift2d solve at the target h only
-            prob.destroy()
-            return
-        steps = prob.continuation_h(a.h, step, on_success=on_success)
-        print(f"h-continuation: {[(s.value, s.iterations, round(s.wall_time, 1)) for s in steps]}; "
-              f"total {time.perf_counter() - t0:.1f} s", flush=True)
-        prob.destroy()
+            raise SystemExit("--hcont with --base-state: a session starts as its scene says (lift2d); "
+                             "continue a saved state with --hlist")
+        h0, step = a.hcont
+        if not (step > 0 and a.h <= h0):
+            raise SystemExit("--hcont H0 STEP: continues down from H0 to --h with STEP > 0")
+        # the h values of the session's solves: H0, H0 - STEP, ... above --h, then --h
+        hs = [h0] + [h0 - k * step for k in range(1, int(np.floor((h0 - a.h) / step + 1e-9)) + 1)]
+        hs = [h for h in hs if h > a.h + 1e-12] + ([a.h] if a.h < h0 - 1e-12 else [])
+        sets = ([f"solver.newton.armijo={a.armijo}"] if a.armijo is not None else []) + \
+               ([f"solver.max_it={a.max_it}"] if a.max_it else [])  # (3D: at most 300 per solve)
+        with run.Session(scene_of(a.size, h0, a.layers, a.size2d, tuple(sets))) as S:
+            prob = S.problem
+            setup = time.perf_counter() - t0
+            hprev, steps = None, []
+            for h in hs:
+                al0, t1 = prob.al_iterations, time.perf_counter()
+                s = S.solve(h=h).summary
+                now = time.perf_counter()
+                its = s["newton_iterations"]
+                steps.append((h, its["total"], round(now - t1, 1)))
+                if not s["converged"]:
+                    print(f"h = {h:g} failed: {s['failure']}", flush=True)
+                    break
+                if a.save:
+                    save_state(prob, f"{a.save}_h{h:g}.npz")
+                extra = {"setup_s": setup if hprev is None else 0.0, "solve_s": s["wall_time_s"]["solve"],
+                         "newton_iterations": its["total"], "al_outer": prob.al_iterations - al0,
+                         "stable": s["stable"], "negative_eigenvalues": s["negative_eigenvalues"],
+                         "al_newton_its": al_its(prob, "lift2d" if hprev is None else f"h={h:.4g}"),
+                         "wall_step_s": now - t1, "scene_key": s["scene"]["key"]}
+                if hprev is None:
+                    s2 = s["start_sheet2d"]
+                    extra["sheet2d"] = {**{k: s2[k] for k in ("model", "cells", "dofs", "newton_iterations", "stable", "energy")},
+                                        "curvature": "lifted", "wall_time_setup": 0.0, "wall_time_solve": s2["wall_time_solve"]}
+                    extra["lift"] = s2["lift"]
+                    extra["wall_time_3d_solve"] = s["wall_time_s"]["solve"] - s2["wall_time_solve"] - s2["lift"]["wall_time"]
+                    cfg = {**base, "start": "lift2d"}
+                else:  # the session's steps in h of this solve (more than one if a step was halved)
+                    extra["h_steps"] = [st["h"] for st in its["per_step"]]
+                    cfg = {**base, "start": f"hcont from {hprev:g}", "hcont_from": h0, "hcont_step0": step}
+                safe_record(prob, cfg, extra)
+                hprev = h
+        print(f"h-continuation (h, Newton its, wall s): {steps}; total {time.perf_counter() - t0:.1f} s", flush=True)
     elif a.from_state:
         z = np.load(a.from_state)
         src = make_problem(float(z["size"]), float(z["h"]), a.layers, prefix="fullh_src_")
