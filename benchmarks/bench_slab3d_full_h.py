@@ -281,8 +281,8 @@ def main() -> None:
         if not (step > 0 and a.h <= h0):
             raise SystemExit("--hcont H0 STEP: continues down from H0 to --h with STEP > 0")
         # the h values of the session's solves: H0, H0 - STEP, ... above --h, then --h
-        hs = [h0] + [h0 - k * step for k in range(1, int(np.floor((h0 - a.h) / step + 1e-9)) + 1)]
-        hs = [h for h in hs if h > a.h + 1e-12] + ([a.h] if a.h < h0 - 1e-12 else [])
+        mid = [h0 - k * step for k in range(1, int(np.floor((h0 - a.h) / step + 1e-9)) + 1)]
+        hs = [h0] + [h for h in mid if h > a.h + 1e-12] + ([a.h] if a.h < h0 - 1e-12 else [])
         sets = ([f"solver.newton.armijo={a.armijo}"] if a.armijo is not None else []) + \
                ([f"solver.max_it={a.max_it}"] if a.max_it else [])  # (3D: at most 300 per solve)
         with run.Session(scene_of(a.size, h0, a.layers, a.size2d, tuple(sets))) as S:
