@@ -193,7 +193,7 @@ def edge_coefficients(size: float = 0.25, h: float = 0.1, degree: int = 2) -> di
     for L, th in ((1.0, 0.3), (2.0, 0.0), (2.0, np.pi / 2)):
         sc = scn.load("ribbon-segment", QUIET + [
             "model=3d-area", f"h={h}", "s0=0.5", "s=1.0", "domain.kind=rectangle", f"domain.length={L}",
-            "domain.width=1.0", f"domain.size={size}", "director.kind=uniform", f"director.angle_deg={np.degrees(th)!r}",
+            "domain.width=1.0", f"domain.size={size}", "director.kind=uniform", f"director.angle_deg={float(np.degrees(th))!r}",
             f"discretisation.degree={degree}", "discretisation.layers=2", "start.kind=flat", "continuation.step=0.25"])
         with runner.Session(sc) as S:
             s = S.solve().summary
