@@ -29,8 +29,8 @@ Formulation (``docs/solver3d.md``; forms in ``forms/slab.py``):
   free-thickness sphere zone lifted through the thickness, at the target s), ``lift`` (any
   mid-surface map y(x₁, x₂) and normal ν, e.g. a 2D solution: f = y + hζ t ν with t the
   free-body thickness stretch), ``lift2d`` (the 2D free-thickness model solved on the same S and h
-  by ``solver.sheet2d``, lifted with the local thickness stretch 1/J: :meth:`SlabProblem.start_from_sheet`,
-  :func:`sheet2d_ribbon`); each start is moved rigidly to satisfy the point supports;
+  by ``solver.sheet2d``, lifted with the local thickness stretch 1/J: :meth:`SlabProblem.start_from_sheet`;
+  the scene path's ``lift2d``, ``solver.run``); each start is moved rigidly to satisfy the point supports;
 * h-dependent quantities (volume, E/(2h|S|), the Newton's absolute tolerance) follow the current h
   (:meth:`SlabProblem.set_h`; re-synced at every AL solve).
 

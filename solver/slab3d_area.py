@@ -23,8 +23,8 @@ starts, diagnostics):
   constraint and the 2D model's (κ/2)‖g − P_Q g‖²): a κ-dependent part of the discrete model,
   measured in ``docs/slab3d_area.md``. The inner problems are pure minimisations (inertia 0); the
   constraint only raises the energy, so it is bounded below by the free slab's;
-* starts: :func:`sheet2d_paper_ribbon` solves the paper's 2D model on the same S and h, lifted
-  with :meth:`SlabProblem.start_from_sheet` (thickness stretch 1/|a| ≈ 1 on det C = 1); the
+* starts: the scene path's ``lift2d`` (``solver.run``) solves the paper's 2D model on the same S and h,
+  lifted with :meth:`SlabProblem.start_from_sheet` (thickness stretch 1/|a| ≈ 1 on det C = 1); the
   multipliers start at the homogeneous values λ = 2, μ = ρ^(−1/2) − 1 (patch state, below).
 
 Homogeneous state (uniform director m, flat, away from the lateral faces): det C_mid = 1 and
@@ -39,14 +39,12 @@ are *not* traction-free in the homogeneous state: the slab relaxes in an edge la
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import dolfinx
 import dolfinx.fem
 import dolfinx.fem.petsc
 import numpy as np
 import ufl
-from mpi4py import MPI
 from petsc4py import PETSc
 
 from nemablend.forms import slab_area as areaforms
@@ -207,22 +205,6 @@ class AreaSlabProblem(SlabProblem):
 
 
 # ====================================================================== drivers
-def area_ribbon_problem(length: float, size: float, layers: int, opts: AreaSlabOptions, width: float = 1.0,
-                        comm=MPI.COMM_WORLD) -> AreaSlabProblem:
-    """The sphere-ribbon segment [0, length]×[0, width] slab with the constrained mid-surface (structured mesh)."""
-    from nemablend import meshes
-
-    if layers % 2:
-        raise SlabError(f"layers must be even (a facet plane at ζ = 0), got {layers}")
-    t0 = time.perf_counter()
-    md = meshes.ribbon_slab(length, width, size=size, layers=layers, h=1.0, kind="structured", comm=comm)
-    tm = time.perf_counter() - t0
-    prob = AreaSlabProblem(md, "ribbon", opts)
-    prob.timer.phases["mesh"] = tm
-    prob.length, prob.width, prob.size = length, width, size
-    return prob
-
-
 def window_indicator(V0, window: tuple[float, float, float, float]) -> dolfinx.fem.Function:
     """DG0 indicator of the cells whose centroid (x, y) lies in ``window`` = (x0, x1, y0, y1)."""
     chi = dolfinx.fem.Function(V0)

@@ -18,8 +18,7 @@ from mpi4py import MPI
 
 from nemablend import meshes
 from nemablend import compat
-from nemablend.solver.slab3d import SlabError, SlabOptions, SlabProblem, eval_on_other_mesh, ribbon_problem
-from nemablend.solver.lift import solve_ribbon
+from nemablend.solver.slab3d import SlabError, SlabOptions, SlabProblem, eval_on_other_mesh
 
 
 def _quadratic(x):
@@ -61,17 +60,23 @@ def test_cross_mesh_evaluation_and_isochoric_lift_of_an_affine_sheet():
 
 
 def test_lift2d_start_reaches_the_sphere_start_state():
+    """The scene path's two 3D ribbon starts on a 2 × 1 segment (P2, size 0.2, h = 0.01)."""
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
     out = {}
     for start in ("sphere", "lift2d"):
         # P2: the cheap discretisation is enough to show the two starts reach one state (the P3 default's
         # lift2d path is exercised by tests/test_slab3d_ribbon.py)
-        prob = ribbon_problem(2.0, 0.2, 1, SlabOptions(h=0.01, degree=2, verbose=False, prefix=f"liftcmp_{start}_"))
-        run = solve_ribbon(prob, start)
-        d, _, _ = prob.diagnostics()
-        assert run["stable"] and run["negative_eigenvalues"] == 0, start
-        out[start] = (d["energy"]["total"], d["midsurface"]["sphere_radius"], run)
-        prob.destroy()
-    (Es, Rs, _), (El, Rl, rl) = out["sphere"], out["lift2d"]
+        sc = scn.load("ribbon-segment", ["model=3d", "h=0.01", "domain.length=2.0", "domain.size=0.2",
+                                         "discretisation.degree=2", f"start.kind={start}", "solver.verbose=false",
+                                         "output.fields=false", "output.png=false"])
+        s = run.solve(sc).summary
+        assert s["converged"] and s["stable"] and s["negative_eigenvalues"] == 0, start
+        out[start] = s
+    Es, El = out["sphere"]["energy"]["total"], out["lift2d"]["energy"]["total"]
+    Rs, Rl = out["sphere"]["midsurface"]["sphere_radius"], out["lift2d"]["midsurface"]["sphere_radius"]
     assert abs(El - Es) < 1e-8 * Es, (El, Es)
     assert abs(Rl - Rs) < 1e-5 * Rs, (Rl, Rs)
-    assert rl["sheet2d"]["stable"] and rl["sheet2d"]["model"] == "2d-blended-free"
+    sheet = out["lift2d"]["start_sheet2d"]
+    assert sheet["stable"] and sheet["model"] == "2d-blended-free"
