@@ -12,8 +12,8 @@ scene for comparison. Every solve's half-angle is fitted on the scene's measurem
 One JSON line per solve is appended to ``benchmarks/results/cone3d/points.jsonl``; ``--report``
 prints the table (Markdown). Run::
 
-    nice .venv/bookworm/bin/python benchmarks/bench_cone3d.py --hs 0.1 0.05 --meshes "domain.size=0.25" \\
-        "domain.size=0.25 domain.edge_size=0.12"
+    nice .venv/bookworm/bin/python benchmarks/bench_cone3d.py --hs 0.1 0.05 0.025 --meshes "domain.size=0.25" \\
+        "domain.size=0.25 domain.edge_size=0.1"
 """
 from __future__ import annotations
 
@@ -80,6 +80,8 @@ def run_2d(model: str, hs: list[float], comm) -> None:
 
 def report() -> str:
     rows = [json.loads(line) for line in OUT.read_text().splitlines() if line.strip()] if OUT.exists() else []
+    # a solve repeated (same model, h, mesh and start) counts once: the last one
+    rows = list({(r["model"], r["h"], r["mesh"], r["start"]): r for r in rows}.values())
     lines = ["| model | h | mesh | dofs | start | Newton its | half-angle | error | stable | wall s |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r["model"] != "3d", -r["h"], r["mesh"])):
@@ -96,8 +98,9 @@ def main(argv=None) -> int:
     from mpi4py import MPI
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--hs", type=float, nargs="+", default=[0.1, 0.05])
-    ap.add_argument("--meshes", nargs="+", default=["domain.size=0.25", "domain.size=0.25 domain.edge_size=0.12"],
+    ap.add_argument("--hs", type=float, nargs="+", default=[0.1, 0.05, 0.025])
+    ap.add_argument("--hs2d", type=float, nargs="*", default=None, help="the 2D models' h (default: --hs)")
+    ap.add_argument("--meshes", nargs="+", default=["domain.size=0.25", "domain.size=0.25 domain.edge_size=0.1"],
                     help="each a space-separated list of domain KEY=VALUE settings of one 3D mesh")
     ap.add_argument("--models2d", nargs="*", default=["2d-blended-free", "2d-blended"])
     ap.add_argument("--report", action="store_true")
@@ -107,7 +110,7 @@ def main(argv=None) -> int:
         return 0
     comm = MPI.COMM_WORLD
     for m in a.models2d:
-        run_2d(m, a.hs, comm)
+        run_2d(m, a.hs if a.hs2d is None else a.hs2d, comm)
     for mesh in a.meshes:
         run_3d(mesh, a.hs, comm)
     if comm.rank == 0:

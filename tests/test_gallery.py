@@ -89,6 +89,21 @@ def test_spiral_flat_at_alpha_flat_is_the_stretching_minimum():
     assert abs(ref["gauss_bonnet"]["deficit_length"]) < 2e-3  # flat: every circle has length 2π × radius
 
 
+def test_spiral_paper_model_is_flat_at_alpha_flat():
+    """The paper's model at α_flat (size 0.4, h = 0.03): flat as the metric predicts (z_span ~1e-18
+    measured), certified stable, with the energy above h f1min × (meshed area) and within 1e-4 of it.
+    With the earlier pointwise AL penalty this run left the flat state for a shallow 2-fold one
+    (z_span 0.016, docs/gallery.md); the cell-mean penalty's fixed point does not depend on κ."""
+    from nemablend.solver.run import solve
+
+    sets = ["domain.size=0.4", "h=0.03", "continuation.step=0.5", "solver.verbose=false", "output.fields=false",
+            "output.png=false", "model=2d-blended"]
+    s = solve(scn.load("spiral", sets + [f"director.alpha_deg={ALPHA_FLAT!r}"])).summary
+    assert s["converged"] and s["flat"] is True and s["stable"] is True, (s["failure"], s["midsurface"])
+    bound = s["reference"]["energy_bound"]["stretching_min"]
+    assert 0 <= s["energy"]["total"] / bound - 1 < 1e-4, (s["energy"], bound)
+
+
 def test_spiral_30_half_angle_is_the_metric_prediction():
     """α = 30° (well below α_flat): a cone with sin β = c_θθ = λ1² cos²α + λ1⁻² sin²α (66.716°), fitted
     on 0.35 < r < 0.7 as for the cone scene, same tolerance 0.25°; the deficit from the circles'
