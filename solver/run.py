@@ -914,6 +914,7 @@ class Session:
         self.solves = 0
         self.h: float | None = None  #: the half-thickness of the state held (None: nothing solved yet)
         self.problem: Any = None
+        self._failed: str | None = None  # the reason of a failed first solve (the session is then spent)
         self.msh, self.minfo = None, {}
         self._timer = Timer()
         with JitStats() as jit:  # the build's kernels, counted in the first solve's summary
@@ -963,6 +964,9 @@ class Session:
 
         if self.problem is None:
             raise RuntimeError("the session is closed")
+        if self._failed is not None:
+            raise RuntimeError(f"the session's first solve failed ({self._failed}); its state is not the scene's: "
+                               "start a new session")
         outdir = Path(outdir) if outdir is not None else None
         if h is not None and (isinstance(h, bool) or not isinstance(h, (int, float)) or not 0 < h <= 1):
             raise SceneError(f"scene key 'h' = {h!r}: must be a number in (0, 1]")
@@ -998,8 +1002,8 @@ class Session:
             self.h = sc.h
         elif rec.get("state_h") is not None:  # a failed continuation in h leaves its last good state
             self.h = rec["state_h"]
-        elif self.h is None and rec["steps"]:  # a failed first solve: the state of its last converged step
-            self.h = sc.h
+        elif self.h is None:  # a failed first solve holds no state at the scene's activation
+            self._failed = rec["failure"]["reason"]
         self.solves += 1
         return (_report_3d if is3d else _report_2d)(self, sc, rec, timer, outdir, jit)
 

@@ -56,6 +56,20 @@ def test_sweep_in_h_reaches_the_cold_solve_3d():
     assert warm["kernels"]["kernels_compiled"] + warm["kernels"]["kernels_loaded"] == 0
 
 
+def test_a_session_whose_first_solve_failed_refuses_to_go_on():
+    """A first solve that stops short of the target (here: one Newton iteration allowed) holds a state
+    at another activation; a later solve from it would be labelled with the scene's s, so it is refused."""
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    sets = QUIET + ["domain.cells=[4, 2]", "model=2d-blended-free", "start.kind=flat", "solver.max_it=1"]
+    with run.Session(scn.load("ribbon-segment", sets)) as S:
+        first = S.solve().summary
+        assert not first["converged"] and first["failure"] is not None
+        with pytest.raises(RuntimeError, match="first solve failed"):
+            S.solve(h=0.007)
+
+
 def test_session_refuses_a_bad_h_and_a_closed_session():
     from nemablend.solver import run
     from nemablend.solver import scene as scn
