@@ -944,8 +944,12 @@ class Session:
     def __enter__(self) -> "Session":
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        # only on a normal exit: destroying PETSc objects is collective, and an error or an interrupt
+        # raised on one rank must reach the collective error handling (mpiutils) without entering a
+        # collective that the other ranks, still solving, never join (the process ends soon after)
+        if exc_type is None:
+            self.close()
 
     def close(self) -> None:
         if self.problem is not None:
