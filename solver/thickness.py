@@ -56,13 +56,6 @@ from nemablend.solver.study import PointStore, loglog_plot, markdown_table, read
 
 MODELS_2D = ("2d-blended", "2d-blended-free", "2d-stretch")
 ALL_MODELS = ("3d",) + MODELS_2D
-_PREFIX = [0]  # unique PETSc prefixes within one process
-
-
-def _prefix(tag: str) -> str:
-    _PREFIX[0] += 1
-    return f"th{_PREFIX[0]}{tag}_"
-
 
 # ====================================================================== configuration
 @dataclasses.dataclass
@@ -186,15 +179,6 @@ class StudyConfig:
             return []
         hs = [h for h in self.refine_hs if h in self.hs] if self.refine_hs is not None else [min(self.hs)]
         return sorted(hs, reverse=True)
-
-    def slab_options(self, h: float, prefix: str, perturbation: float | None = None):
-        """``SlabOptions`` of a 3D solve at h, every discretisation field set explicitly."""
-        from nemablend.solver.slab3d import SlabOptions
-
-        return SlabOptions(s0=self.s0, s=self.s, h=h, degree=self.degree3d, quadrature=self.quadrature3d,
-                           incompressibility="al", kappa=self.kappa, al_tol=self.al_tol3d, al_max_outer=40,
-                           perturbation=1e-2 if perturbation is None else perturbation, seed=1,
-                           support_offset=0.25, newton_max_it=300, newton_atol=1e-10, verbose=False, prefix=prefix)
 
     def cells2d(self, size2d: float, length: float | None = None) -> tuple[int, int]:
         """(nx, ny) of the 2D mesh of in-plane size ``size2d``, nx even (the 3-2-1 support needs x = L/2)."""
@@ -348,7 +332,7 @@ def _flat_branch(sc: Scene, comm):
     return S
 
 
-def _flat_branch_3d(cfg: StudyConfig, size: float, prefix: str, comm):
+def _flat_branch_3d(cfg: StudyConfig, size: float, comm):
     """The 3D flat branch on the segment at h = ``crit_bracket[1]`` (mirror-symmetric mesh: ``crit_layers``)."""
     return _flat_branch(flat_scene(cfg, "3d", cfg.crit_bracket[1], size=size), comm)
 
@@ -364,7 +348,7 @@ def critical_3d(folder: Path, cfg: StudyConfig, comm=MPI.COMM_WORLD) -> dict:
 
     t0 = time.perf_counter()
     lo, hi = cfg.crit_bracket
-    session = _flat_branch_3d(cfg, cfg.crit_size, "c", comm)
+    session = _flat_branch_3d(cfg, cfg.crit_size, comm)
     prob = session.problem
     opts = prob.opts
     rec = []
@@ -397,7 +381,7 @@ def flat_certificate_3d(h: float, sizes: Sequence[float], cfg: StudyConfig, comm
     rows = []
     for size in sizes:
         t0 = time.perf_counter()
-        with _flat_branch_3d(cfg, size, "f", comm) as session:
+        with _flat_branch_3d(cfg, size, comm) as session:
             prob = session.problem
             st = prob.flat_state(h)
             st.update({"size": size, "layers": cfg.crit_layers, "degree": cfg.degree3d, "quadrature": cfg.quadrature3d,
@@ -418,7 +402,7 @@ def critical_check_3d(folder: Path, bracket: Sequence[float] | None, cfg: StudyC
     t0 = time.perf_counter()
     states = []
     if bracket:
-        with _flat_branch_3d(cfg, cfg.crit_check_size, "k", comm) as session:
+        with _flat_branch_3d(cfg, cfg.crit_check_size, comm) as session:
             prob = session.problem
             for h in sorted(bracket, reverse=True):
                 st = prob.flat_state(h)
