@@ -38,6 +38,12 @@ Hessian the frozen p misses (here the low-rank ``c Bᵀ diag(1/|T|) B``, B the c
 The Newton calls ``update`` before assembling, adds ``energy()`` to the energy and lets ``hessian``
 add into the assembled Hessian; if that addition is positive semi-definite the inertia certificate
 keeps its meaning (used by the 2D sheet's cell-mean AL penalty, ``solver/sheet2d.py``).
+
+A linear subspace (``subspace``: a matrix B with l²-orthonormal columns). The Newton then minimises
+e(u₀ + B c) over c: every step solves (BᵀHB + α BᵀMB) δc = −BᵀR and moves by δu = B δc, the
+residual it converges is BᵀR and its inertia is that of BᵀHB. With B the basis of a symmetry class
+(``solver/symmetry.py``) this finds the states that are minima within the class but saddles on the
+full space; :meth:`InertiaNewton.full_inertia` then counts their unstable directions on the full space.
 """
 from __future__ import annotations
 
@@ -187,11 +193,14 @@ class InertiaNewton:
     def __init__(self, energy: ufl.Form | Sequence[ufl.Form], u: dolfinx.fem.Function, bcs: list | None = None,
                  shift_form: ufl.Form | None = None, options: NewtonOptions | None = None,
                  form_compiler_options: dict | None = None, aux: LinearAux | None = None,
-                 extra: ExtraTerm | None = None) -> None:
+                 extra: ExtraTerm | None = None, subspace: PETSc.Mat | None = None) -> None:
         self.u = u
         self.extra = extra
         self.bcs = bcs or []
         self.opts = options or NewtonOptions()
+        if subspace is not None and (self.opts.geodesic or self.opts.escape_saddles):
+            raise ValueError("a Newton in a subspace takes neither the geodesic step nor saddle escapes "
+                             "(both act on the full space)")
         V = u.function_space
         self.comm = V.mesh.comm
         v = ufl.TestFunction(V)
@@ -234,6 +243,13 @@ class InertiaNewton:
         self.acc = self.b.duplicate()  # the geodesic acceleration (and scratch for it)
         self.r_save = self.b.duplicate()
 
+        self.B = subspace
+        if subspace is not None:  # the reduced system: B^T A B (made at the first Hessian), B^T M B
+            self.Ar: PETSc.Mat | None = None
+            self.Mr = self.M.PtAP(subspace)
+            self.br, self.dxr = subspace.createVecRight(), subspace.createVecRight()
+        self.ksp_full: PETSc.KSP | None = None
+
         self.ksp = PETSc.KSP().create(self.comm)
         self.ksp.setOptionsPrefix(self.opts.prefix)
         popts = PETSc.Options()
@@ -241,7 +257,8 @@ class InertiaNewton:
             popts[f"{self.opts.prefix}{key}"] = val
         if aux is not None:
             self._aux_setup()
-        self.ksp.setOperators(self.A)
+        if subspace is None:  # (in a subspace the operator, BᵀHB, is set at the first factorisation)
+            self.ksp.setOperators(self.A)
         self.ksp.setFromOptions()
         self.timings = {"assemble": 0.0, "factor_solve": 0.0, "line_search": 0.0}
 
@@ -307,6 +324,9 @@ class InertiaNewton:
             self.bz.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
             self.aux.P_bc.multTransposeAdd(self.bz, self.b, self.b)
         compat.set_bc(self.b, self.bcs, x0=self.x, scale=-1.0)  # zero on bc rows (u satisfies the bcs)
+        if self.B is not None:  # the subspace's residual B^T R (into br: the step's right-hand side)
+            self.B.multTranspose(self.b, self.br)
+            return self.br.norm()
         return self.b.norm()
 
     def _hessian(self) -> None:
@@ -334,15 +354,29 @@ class InertiaNewton:
         for X in (self.Auu, self.C, self.Ct, self.PtAP):
             K.axpy(1.0, X, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
 
-    def _factor(self) -> tuple[bool, int, int]:
-        """Factorise A (numeric only after the first time); return (ok, negative pivots, null pivots)."""
-        pc = self.ksp.getPC()
+    def _system(self) -> tuple[PETSc.Mat, PETSc.Mat]:
+        """The matrix the step factorises and its shift matrix: (H, M), or (BᵀHB, BᵀMB) in a subspace
+        (the product's sparsity is made once and reused)."""
+        if self.B is None:
+            return self.A, self.M
+        if self.Ar is None:
+            self.Ar = self.A.PtAP(self.B)
+            self.Ar.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        else:
+            self.A.PtAP(self.B, result=self.Ar)
+        return self.Ar, self.Mr
+
+    def _factor(self, K: PETSc.Mat | None = None, ksp: PETSc.KSP | None = None) -> tuple[bool, int, int]:
+        """Factorise K (default: the step's matrix; numeric only after the first time); return (ok,
+        negative pivots, null pivots)."""
+        ksp = ksp or self.ksp
+        pc = ksp.getPC()
         try:
-            self.ksp.setOperators(self.A)
-            self.ksp.setUp()
+            ksp.setOperators(self.A if K is None else K)
+            ksp.setUp()
             fmat = pc.getFactorMatrix()
             neg = int(fmat.getMumpsInfog(12))
-            null = int(fmat.getMumpsInfog(28)) if self.opts.petsc_options.get("mat_mumps_icntl_24") else 0
+            null = int(fmat.getMumpsInfog(28)) if ksp is self.ksp and self.opts.petsc_options.get("mat_mumps_icntl_24") else 0
             ok = pc.getFailedReason() == 0 if hasattr(pc, "getFailedReason") else True
             return ok, neg, null
         except PETSc.Error:
@@ -353,12 +387,45 @@ class InertiaNewton:
         return self._residual()
 
     def inertia(self) -> tuple[int, int]:
-        """(negative, null) pivots of the unshifted Hessian at the current u."""
+        """(negative, null) pivots of the unshifted Hessian at the current u (in a subspace: of BᵀHB)."""
         self._hessian()
-        ok, neg, null = self._factor()
+        ok, neg, null = self._factor(self._system()[0])
         if not ok:
             return -1, -1
         return neg, null
+
+    def full_inertia(self, shifts: Sequence[float]) -> list[dict]:
+        """Negative pivots of H ± εM on the full space at the current u, for each ε in ``shifts``.
+
+        For a state found in a subspace whose Newton has no Dirichlet conditions (a free sheet), H has
+        the rigid motions as (near-)null vectors, so the unshifted inertia is ill-posed; the counts of
+        H + εM (eigenvalues below −ε) and H − εM (below +ε) bracket them instead. Where the two differ
+        by exactly the number of rigid motions the window is clean, and the count of H + εM there is
+        the state's index (the number of unstable directions). A second KSP (prefix ``<prefix>full_``)
+        factorises without null-pivot detection (the shifted matrices are regular).
+        """
+        self._hessian()
+        if self.ksp_full is None:
+            self.ksp_full = PETSc.KSP().create(self.comm)
+            prefix = f"{self.opts.prefix}full_"
+            self.ksp_full.setOptionsPrefix(prefix)
+            popts = PETSc.Options()
+            for key, val in self.opts.petsc_options.items():
+                if key not in ("mat_mumps_icntl_24", "mat_mumps_cntl_3"):
+                    popts[f"{prefix}{key}"] = val
+            self.ksp_full.setFromOptions()
+        W = self.A.duplicate(copy=True)
+        out, applied = [], 0.0
+        for eps in shifts:
+            row = {"shift": float(eps)}
+            for sign, key in ((1.0, "below_minus_shift"), (-1.0, "below_plus_shift")):
+                W.axpy(sign * eps - applied, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+                applied = sign * eps
+                ok, neg, _ = self._factor(W, self.ksp_full)
+                row[key] = neg if ok else None
+            out.append(row)
+        W.destroy()
+        return out
 
     def negative_curvature_direction(self, iterations: int = 40) -> tuple[PETSc.Vec, float]:
         """A direction d of negative curvature of E at u and its Rayleigh quotient dᵀHd / dᵀMd.
@@ -508,7 +575,7 @@ class InertiaNewton:
         while it < o.max_it:
             if rnorm <= max(o.atol, o.rtol * r0) or done:
                 neg, null = self.inertia()
-                if (o.escape_saddles and escapes < o.max_escapes and neg > o.expected_negative):
+                if (o.escape_saddles and self.B is None and escapes < o.max_escapes and neg > o.expected_negative):
                     moved, E = self._escape(E, label)
                     escapes += 1
                     if moved:
@@ -524,12 +591,13 @@ class InertiaNewton:
             self.timings["assemble"] += time.perf_counter() - t
             # --- inertia correction: shift until the factorisation has the expected inertia
             t = time.perf_counter()
+            K, Mk = self._system()
             applied = 0.0
             while True:
                 if alpha != applied:
-                    self.A.axpy(alpha - applied, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+                    K.axpy(alpha - applied, Mk, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
                     applied = alpha
-                ok, neg, null = self._factor()
+                ok, neg, null = self._factor(K)
                 if ok and neg == o.expected_negative and null == 0:
                     break
                 alpha = o.shift0 if alpha == 0.0 else alpha * (o.shift_refine if shifts else o.shift_increase)
@@ -539,7 +607,11 @@ class InertiaNewton:
                                       f"inertia ({neg} negative, {null} null pivots) — the problem is unbounded "
                                       "below or rigid motions are not removed")
             shifts.append(alpha)
-            self.ksp.solve(self.b, self.dx)
+            if self.B is None:
+                self.ksp.solve(self.b, self.dx)
+            else:
+                self.ksp.solve(self.br, self.dxr)
+                self.B.mult(self.dxr, self.dx)
             if self.ksp.getConvergedReason() <= 0:
                 raise NewtonError(f"{label}: linear solve failed, KSP reason {self.ksp.getConvergedReason()}")
             self.dx.scale(-1.0)
@@ -703,6 +775,10 @@ class InertiaNewton:
     def destroy(self) -> None:
         """Free the PETSc objects (collective)."""
         extra = (self.Auu, self.Auz, self.Azz, self.C, self.Ct, self.PtAP, self.bz) if self.aux is not None else ()
+        if self.B is not None:
+            extra += tuple(m for m in (self.Ar, self.Mr, self.br, self.dxr) if m is not None)
+        if self.ksp_full is not None:
+            extra += (self.ksp_full,)
         for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old, self.acc, self.r_save) + extra:
             obj.destroy()
 

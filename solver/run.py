@@ -295,7 +295,8 @@ def sheet_problem(sc: Scene, msh, comm, prefix: str = "sheet2d_", vertex_source=
     from nemablend.solver.sheet2d import Sheet2D
 
     director = None if sc.director.kind == "ribbon" else director_factory(sc, comm, vertex_source)
-    return Sheet2D(msh, sheet_options(sc, prefix), support=sheet_support(sc, msh), director=director,
+    support = None if sc.solver.symmetry else sheet_support(sc, msh)  # a symmetry class holds its own
+    return Sheet2D(msh, sheet_options(sc, prefix), support=support, director=director,
                    activation=activation_factory(sc), held_ends=sc.support.kind == "ends")
 
 
@@ -410,6 +411,55 @@ def set_sheet_start(sc: Scene, P, comm) -> str:
     return start
 
 
+def symmetry_reflections(sc: Scene) -> bool:
+    """Whether a defect scene is invariant under the reflections of D_n (an azimuthal or radial director)
+    or only under its rotations C_n (a spiral: a reflection turns α into −α)."""
+    return float(sc.director.alpha_deg) % 90.0 == 0.0
+
+
+#: null directions of a free sheet's Hessian at an equilibrium: the rigid motions
+RIGID_MOTIONS = 6
+#: the shifts ε of the full-space inertia ladder (:meth:`InertiaNewton.full_inertia`)
+INDEX_SHIFTS = tuple(10.0 ** -k for k in range(2, 15))
+
+
+def _symmetry_certificate(P) -> dict:
+    """The full-space record of a state solved in a symmetry class: its full residual, how symmetric it
+    is, the inertia ladder of H ± εM (:meth:`InertiaNewton.full_inertia`) and two counts read from it.
+
+    At a shift ε the counts of H − εM and H + εM differ by the eigenvalues in (−ε, ε). Besides the
+    ``RIGID_MOTIONS``, a defect centred on a disk has one more null direction in the continuum, the
+    rotation of the reference about the defect, which the mesh splits into a small eigenvalue of either
+    sign. So:
+
+    - ``negative_eigenvalues``: the count below −ε where exactly the rigid motions lie in (−ε, ε), at
+      the smallest such ε: every negative eigenvalue of the discrete Hessian (the reference rotation
+      included when the mesh makes it negative; the summary's certificate);
+    - ``index``: the count below −ε where exactly one more eigenvalue lies in (−ε, ε) (taken to be the
+      reference rotation: the smallest non-rigid one), else as above: the unstable directions of the
+      state. None where the windows disagree.
+    """
+    from nemablend.solver.symmetry import symmetry_defect
+
+    nw, basis = P.newton, P.symmetry
+    class_res = nw.residual_norm()
+    full_res = nw.b.norm()
+    ladder = nw.full_inertia(INDEX_SHIFTS)
+    windows: dict[int, list] = {RIGID_MOTIONS: [], RIGID_MOTIONS + 1: []}
+    for r in ladder:
+        lo, hi = r["below_minus_shift"], r["below_plus_shift"]
+        if lo is not None and hi is not None and hi - lo in windows:
+            windows[hi - lo].append(r)
+    rigid = windows[RIGID_MOTIONS]
+    negative = min(rigid, key=lambda r: r["shift"])["below_minus_shift"] if rigid else None
+    counts = {r["below_minus_shift"] for r in (windows[RIGID_MOTIONS + 1] or rigid)}
+    return {**basis.summary(), "class_residual": class_res, "full_residual": full_res,
+            "symmetry_defect": symmetry_defect(P.y, basis), "rigid_motions": RIGID_MOTIONS,
+            "inertia_ladder": ladder, "rigid_window": [r["shift"] for r in rigid],
+            "rotation_window": [r["shift"] for r in windows[RIGID_MOTIONS + 1]],
+            "negative_eigenvalues": negative, "index": counts.pop() if len(counts) == 1 else None}
+
+
 def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     """Start, continuation and certificate of a 2D problem; returns the run record."""
     from nemablend.solver import continuation as cont
@@ -417,6 +467,8 @@ def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:
     from nemablend.solver.problem import last_solve
 
     start = set_sheet_start(sc, P, comm)
+    if sc.solver.symmetry:
+        P.restrict_to_symmetry(sc.solver.symmetry, reflections=symmetry_reflections(sc))
     rec: dict = {"start": start, "steps": [], "failure": None}
     run = active_run(outdir)
     if run is not None:
@@ -1072,8 +1124,17 @@ def _report_2d(sess: "Session", sc: Scene, rec: dict, timer: Timer, outdir: Path
     ribbon = _ribbon(sc) if sc.output.reference else None
     files: dict = {}
     with timer("output"):
+        sym = None
+        if getattr(P, "symmetry", None) is not None and rec["failure"] is None:
+            # a state of the class: its class certificate from the solve, its index on the full space here
+            last = rec["steps"][-1]
+            sym = {"class_negative_eigenvalues": last["negative_eigenvalues"], "class_stable": last["stable"],
+                   **_symmetry_certificate(P)}
+            last["negative_eigenvalues"] = sym["negative_eigenvalues"]
+            last["stable"] = None if sym["negative_eigenvalues"] is None else bool(
+                sym["class_stable"] and sym["negative_eigenvalues"] == 0)
         if sc.solver.recheck and rec["failure"] is None:
-            rec["recheck"] = recheck(P.newton, rec["steps"][-1]["negative_eigenvalues"],
+            rec["recheck"] = recheck(P.newton, sym["class_negative_eigenvalues"] if sym else rec["steps"][-1]["negative_eigenvalues"],
                                      reported_energy=rec["steps"][-1].get("solver_energy"))
         en = P.energies()
         cons = P.constraint_residual() if P.constrained else {"l2": P.constraint_residual()["l2"]}
@@ -1087,6 +1148,8 @@ def _report_2d(sess: "Session", sc: Scene, rec: dict, timer: Timer, outdir: Path
         extra: dict = {}
         if P.constrained:
             extra["augmented_lagrangian"] = rec.get("outer_loops", [])
+        if sym is not None:
+            extra["symmetry_class"] = sym
         if ribbon is not None:
             E_ref = ribbon.energy(sc.h)
             # a segment [0, L] of the zone: the densities are uniform in x, the energies scale with the area

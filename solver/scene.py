@@ -101,6 +101,10 @@ class Solver:
     inexact_rtol: float = 0.0  #: 2D AL: > 0 loosens the inner Newton while the constraint is far off
     verbose: bool = True  #: one progress line per Newton iteration on rank 0
     recheck: bool = False  #: re-assemble the final energy and residual and re-factorise the Hessian (an independent recount of the certificate)
+    #: 2D, a defect on a D_n-invariant disk or annulus (domain.symmetry = n): solve within the states with
+    #: that symmetry (D_n; C_n for a chiral spiral), where the unstable n-fold states are minima, then count
+    #: the state's unstable directions on the full space (docs/scenes.md). None: the full space
+    symmetry: int | None = None
     newton: dict = dataclasses.field(default_factory=dict)  #: advanced: the Newton's other options (NEWTON_KEYS: shift, line search, saddle escape, ...; docs/solvers.md), e.g. {geodesic = true}
 
 
@@ -198,7 +202,8 @@ class Scene:
 #: what every solve did before the key existed
 LATER_KEYS = (("domain", "symmetry", None), ("start", "folds", None), ("solver", "atol", None),
               ("domain", "edge_size", None), ("domain", "grading_length", None),
-              ("discretisation", "incompressibility", "al"), ("start", "path", ""), ("solver", "newton", {}))
+              ("discretisation", "incompressibility", "al"), ("start", "path", ""), ("solver", "newton", {}),
+              ("solver", "symmetry", None))
 #: (section, default) of the sections added later, dropped from the hash at their defaults
 LATER_SECTIONS = (("support", {"kind": "free"}),)
 
@@ -477,6 +482,12 @@ def validate(sc: Scene) -> Scene:
     _bool("solver.verbose", v.verbose)
     _bool("solver.recheck", v.recheck)
     v.newton = _newton_options(v.newton)
+    v.symmetry = _integer("solver.symmetry", v.symmetry, minimum=2, optional=True)
+    if v.symmetry is not None:
+        if sc.is3d or d.symmetry != v.symmetry or m.kind != "defect" or m.charge != 1 or list(m.center) != [0.0, 0.0] \
+                or not sc.uniform_activation or sc.support.kind != "free":
+            _fail("solver.symmetry", v.symmetry, "solves a 2D model within the D_n-symmetric states: it needs "
+                  f"domain.symmetry = {v.symmetry}, a +1 defect director centred at (0, 0), a uniform s and a free sheet")
     st = sc.start
     _choice("start.kind", st.kind, STARTS)
     st.perturbation = _number("start.perturbation", st.perturbation, minimum=0.0, maximum=0.5, optional=True)

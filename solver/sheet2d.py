@@ -429,8 +429,9 @@ class Sheet2D:
             if self.constrained and self.opts.al_penalty == "cell-mean":
                 self._cell_mean = CellMeanPenalty(self)
                 extra = self._cell_mean.term()
+            sym = getattr(self, "symmetry", None)
             self._newton = InertiaNewton(self.E_total, self.y, self.bcs, options=self._newton_opts, aux=aux,
-                                         extra=extra)
+                                         extra=extra, subspace=sym.B if sym is not None else None)
             self.timings["compile"] = time.perf_counter() - t0
         return self._newton
 
@@ -548,6 +549,21 @@ class Sheet2D:
                 val.x.array[:] = A0[ci]
                 bc = dolfinx.fem.dirichletbc(val, dofs, self.V.sub(ci))
                 self.bcs.append(bc)
+
+    def restrict_to_symmetry(self, n: int, reflections: bool = True) -> None:
+        """Solve within the D_n- (or C_n-) invariant states from now on (``solver/symmetry.py``): the
+        start is symmetrised (the group average of y), and the Newton, built at the first solve, steps
+        in the class's basis. A free sheet only (no support: the class holds the z of one orbit, its one
+        rigid motion); the mesh must be invariant. Saddle escapes are off (they act on the full space)."""
+        from nemablend.solver.symmetry import dihedral_basis, symmetrise
+
+        if self._newton is not None:
+            raise RuntimeError("restrict to a symmetry class before the first solve")
+        if self.bcs:
+            raise Sheet2DError("a symmetry class is solved on a free sheet (no support or clamp)")
+        self.symmetry = dihedral_basis(self.V, n, reflections)
+        symmetrise(self.y, self.symmetry)
+        self._newton_opts.escape_saddles = False
 
     # ------------------------------------------------------------------ solving
     def constraint_residual(self) -> dict:
@@ -677,6 +693,8 @@ class Sheet2D:
     def destroy(self) -> None:
         if self._newton is not None:
             self._newton.destroy()
+        if getattr(self, "symmetry", None) is not None:
+            self.symmetry.destroy()
         for obj in getattr(self, "_lift_objs", []):
             obj.destroy()
         if self.constrained:
