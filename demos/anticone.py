@@ -5,8 +5,12 @@ s₀ = 1/2 to s < s₀: the rays shorten less than the circles, so the circles a
 sheet or a cone, an *excess angle* ε = 2π(λ₁⁻² − 1). The sheet buckles into a generalised cone with
 folds (an e-cone). Over a sweep of thickness h and of the excess angle (s), each certified state
 reports its number of folds, the largest latitude of its generators about the cone's axis against
-the thin-limit prediction, and its energy split against the bounds. A second start, the isometric
-3- or 4-fold e-cone on a mesh with that dihedral symmetry, shows where those excited states go.
+the thin-limit prediction, and its energy split against the bounds. The n-fold branches (n = 2 … 5)
+are solved at every point within their symmetry class (``solver.symmetry = n`` on a D_n-invariant
+mesh, from the isometric n-fold e-cone), where they are minima, and their unstable directions are
+then counted on the full space: the index, against the literature's 2(n − 2). A last start, the
+isometric 3-fold e-cone solved on the full space, shows where an excited state goes when nothing
+holds its symmetry.
 
 **Equations** (docs/theory.md, "Excess angle: e-cones"). The stretching-optimal metric of the radial
 defect is the cone metric ``dR² + c_θθ² R² dθ²`` with ``c_θθ = λ₁⁻² > 1`` (λ₁ = ρ^{1/4},
@@ -20,10 +24,14 @@ so in the thin limit the shape minimises ``∫κ_g²`` among such curves: the 2-
 
 The literature (Guven, Müller, Vázquez-Montejo 2011) finds the n-fold states of an inextensible
 e-cone (n ≥ 3) unstable, with 2(n − 2) unstable modes: a minimiser started on them should leave.
+Within the D_n-invariant states they are minima, and a critical point there is a critical point of the
+full energy (symmetric criticality), so the class solve finds them; the excited state's energy above
+the 2-fold one tends to ``h³ (k₃/J)(1/4) ln(b/a) (∫κ_g²(n) − ∫κ_g²(2))`` as h → 0.
 
 **Run.** ``mpirun -n 2 .venv/bookworm/bin/python demos/anticone.py --out results/anticone``
 (each point is the built-in scene ``anticone``: ``nemablend solve anticone --set h=0.02 --set s=0.25``).
-Writes anticone.json, anticone.png and one folder per run (summary.json, midsurface.csv).
+Writes anticone.json, anticone.png, anticone_branches.png and one folder per run (summary.json,
+midsurface.csv).
 """
 from __future__ import annotations
 
@@ -55,7 +63,12 @@ def record(s: dict, wall: float, start: str) -> dict:
            "energy": en, "stretching_min": bound, "bending_ideal_2fold": None,
            "n_folds": ec.get("n_folds"), "latitude_max_deg": ec.get("latitude_max_deg"),
            "latitude_max_predicted_deg": ec.get("latitude_max_predicted_deg"), "fit_rms": ec.get("fit_rms"),
-           "excess": -ref.get("prediction", {}).get("deficit", float("nan")), "failure": s["failure"]}
+           "excess": -ref.get("prediction", {}).get("deficit", float("nan")), "failure": s["failure"],
+           "bending_ideal": ec.get("bending_ideal"), "kappa_g2_predicted": ec.get("kappa_g2_predicted")}
+    sym = s.get("symmetry_class")
+    if sym:  # a branch solved in its symmetry class: its certificates there and on the full space
+        row["symmetry"] = {k: sym[k] for k in ("group", "class_stable", "class_negative_eigenvalues", "index",
+                                               "negative_eigenvalues", "full_residual", "symmetry_defect")}
     if ec.get("n_folds") == 2:
         row["bending_ideal_2fold"] = ec.get("bending_ideal")
     if en and bound:
@@ -101,6 +114,44 @@ def plot(rows: list[dict], path: Path, model: str = "2d-blended-free") -> None:
     save_figure(fig, path)
 
 
+def plot_branches(rows: list[dict], path: Path, model: str = "2d-blended-free") -> None:
+    """The n-fold branches (rank 0): energy above the stretching bound over h³ against n, with the
+    ideal e-cones' bending coefficient (the thin limit), and the full-space index against 2(n − 2)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    br = [r for r in rows if r["start"].startswith("class-") and r["converged"] and r["model"] == model
+          and r.get("excess_energy") is not None]
+    if not br:
+        return
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9.0, 3.6), dpi=90)
+    keys = sorted({(r["s"], r["h"]) for r in br})
+    for k, (s, h) in enumerate(keys):
+        rs = sorted((r for r in br if (r["s"], r["h"]) == (s, h)), key=lambda r: int(r["start"][6:]))
+        n = [int(r["start"][6:]) for r in rs]
+        ax1.plot(n, [r["excess_energy"] / h ** 3 for r in rs], "o-", color=f"C{k}", label=f"s = {s:g}, h = {h:g}")
+        ax2.plot(n, [r["symmetry"]["index"] for r in rs], "o", color=f"C{k}", ms=8 - k)
+    for s in sorted({s for s, _ in keys}):
+        rs = {int(r["start"][6:]): r for r in br if r["s"] == s and r["bending_ideal"]}
+        ns = sorted(rs)
+        ax1.plot(ns, [rs[m]["bending_ideal"] / rs[m]["h"] ** 3 for m in ns], "k--", lw=0.8)
+    ns = sorted({int(r["start"][6:]) for r in br})
+    ax2.plot(ns, [2 * (m - 2) for m in ns], "k--", lw=0.8, label="2(n − 2) (literature)")
+    ax1.set_xlabel("folds n")
+    ax1.set_ylabel(r"$(E - h f_{1,min}|S|)/h^3$")
+    ax1.legend(fontsize=7, title="dashed: ideal e-cone", title_fontsize=7)
+    ax2.set_xlabel("folds n")
+    ax2.set_ylabel("unstable directions on the full space")
+    ax2.legend(fontsize=7)
+    for ax in (ax1, ax2):
+        ax.set_xticks(ns)
+    fig.suptitle(f"anticone: the n-fold e-cone branches, each solved in its D_n class, {model}", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Anticones: excess angle and folds (module docstring).")
     ap.add_argument("--out", default="results/anticone")
@@ -109,8 +160,12 @@ def main(argv=None) -> int:
     ap.add_argument("--ss", default="0,0.25", help="actuated order parameters s < s0 (the excess angle)")
     ap.add_argument("--model", default="2d-blended-free")
     ap.add_argument("--paper-check", action="store_true", help="also the paper's model at the thinnest h, first s")
-    ap.add_argument("--folds", default="3", help="e-cone starts with n folds on a D_n mesh, at the thinnest h "
-                                                  "and first s ('' for none)")
+    ap.add_argument("--folds", default="3", help="e-cone starts with n folds on a D_n mesh solved on the full "
+                                                  "space, at the thinnest h and first s ('' for none)")
+    ap.add_argument("--branches", default="2,3,4,5", help="the n-fold branches solved in their D_n class at "
+                                                         "every (h, s) ('' for none)")
+    ap.add_argument("--branches-only", action="store_true", help="only the --branches runs (the table and figures "
+                                                                    "still gather every run folder in --out with --analyse-only)")
     ap.add_argument("--step", type=float, default=0.25, help="first continuation step in s")
     ap.add_argument("--quick", action="store_true", help="one coarse point (the CI's run)")
     ap.add_argument("--analyse-only", action="store_true",
@@ -121,27 +176,32 @@ def main(argv=None) -> int:
     hs = [float(v) for v in a.hs.split(",") if v.strip()]
     ss = [float(v) for v in a.ss.split(",") if v.strip()]
     folds = [int(v) for v in a.folds.split(",") if v.strip()]
+    branches = [int(v) for v in a.branches.split(",") if v.strip()]
     if a.quick:
-        hs, ss, folds, a.size = [0.04], [0.0], [], 0.2
+        hs, ss, folds, branches, a.size = [0.04], [0.0], [], [3], 0.2
     for s in ss:  # bad input ends here, before any mesh
         if not (-1 < s < S0):
             raise scene.SceneError(f"scene key 's' = {s}: the anticone needs -1 < s < s0 = {S0} (an excess angle)")
     out = Path(a.out)
     base = ["solver.verbose=false", "output.fields=false", f"domain.size={a.size}", f"s0={S0}",
             f"continuation.step={a.step}"]
-    runs = [(h, s, a.model, "flat", []) for s in ss for h in hs]
+    runs = [] if a.branches_only else [(h, s, a.model, "flat", []) for s in ss for h in hs]
     if a.paper_check:
         runs.append((min(hs), ss[0], "2d-blended", "flat", []))
     for n in folds:
         runs.append((min(hs), ss[0], a.model, f"econe-{n}",
                      ["start.kind=econe", f"start.folds={n}", f"domain.symmetry={n}", "start.perturbation=0"]))
+    runs += [(h, s, a.model, f"class-{n}", ["start.kind=econe", f"start.folds={n}", f"domain.symmetry={n}",
+                                             "start.perturbation=0", f"solver.symmetry={n}"])
+             for n in branches for s in ss for h in hs]
     rows = []
     if a.analyse_only:  # the folders a sweep wrote: <model>-h<h>-s<s>-<start>/summary.json
         runs = []
         for f in sorted(out.glob("*/summary.json")):
             summ = json.loads(f.read_text())
             name = f.parent.name
-            start = name[name.index("-econe-") + 1:] if "-econe-" in name else name.rsplit("-", 1)[-1]
+            start = next((name[name.index(f"-{k}-") + 1:] for k in ("econe", "class") if f"-{k}-" in name),
+                         name.rsplit("-", 1)[-1])
             rows.append(record(summ, summ["wall_time_s"]["total"], start))
     for h, s, model, start, extra in runs:
         sets = base + [f"h={h}", f"s={s}", f"model={model}", f"output.png={'true' if h == min(hs) else 'false'}"] \
@@ -154,12 +214,14 @@ def main(argv=None) -> int:
                f"stable={row['stable']} folds={row['n_folds']}  latitude {row['latitude_max_deg'] or float('nan'):.2f}° "
                f"(thin limit {row['latitude_max_predicted_deg'] or float('nan'):.2f}°)  (E - h f1min|S|)/h^3 = "
                f"{row.get('excess_energy', float('nan')) / h ** 3:.4f}  {row['newton_iterations']} its "
-               f"({row['wall_time_s']:.0f} s)")
+               f"({row['wall_time_s']:.0f} s)" + (f"  index {row['symmetry']['index']} (2(n-2) = "
+                                                  f"{2 * (int(start[6:]) - 2)})" if "symmetry" in row else ""))
     predicted = {}
     for s in ss:  # one cone per s: its e-cones are computed once (DefectCone.econe caches them)
         cone = DefectCone(S0, s, 90.0)
         predicted[f"s={s:g}"] = {"excess": -cone.deficit,
-                                 **{f"n={n}": {k: cone.econe(n)[k] for k in ("kappa_g2", "amplitude")} for n in (2, 3, 4)}}
+                                 **{f"n={n}": {k: cone.econe(n)[k] for k in ("kappa_g2", "amplitude")}
+                                    for n in sorted({2, 3, 4} | set(branches))}}
     table = {"s0": S0, "size": a.size, "predicted": predicted, "runs": rows}
     from mpi4py import MPI
 
@@ -167,7 +229,8 @@ def main(argv=None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "anticone.json", json.dumps(table, indent=1, default=float))
         plot(rows, out / "anticone.png", a.model)
-    print0(f"results in {out}/: anticone.json, anticone.png")
+        plot_branches(rows, out / "anticone_branches.png", a.model)
+    print0(f"results in {out}/: anticone.json, anticone.png, anticone_branches.png")
     return 0 if all(r["converged"] for r in rows) else 1
 
 

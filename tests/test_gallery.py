@@ -193,7 +193,10 @@ def test_anticone_demo_folds_into_a_two_fold_econe(tmp_path):
     of the isometric 2-fold e-cone (an admissible state; ∫κ_g² = 5.460 from econe_elastica); two folds
     (the e-cone ground state); the generators' largest latitude below the thin limit's 32.98°, and
     above 20°: the sweep measured 25.6° at h = 0.04 (size 0.1) and 30.4° at h = 0.01
-    (docs/gallery.md), so a flat or barely folded sheet fails. The same energy on 1 and 2 ranks (1e-8 relative, the Newton tolerance)."""
+    (docs/gallery.md), so a flat or barely folded sheet fails. The same energy on 1 and 2 ranks (1e-8 relative, the Newton tolerance).
+    The 3-fold branch, solved in its D_3 class: 3 folds, a minimum within the class, critical on the
+    full space, with the literature's 2(n − 2) = 2 unstable directions, above the 2-fold state's energy
+    and below the ideal 3-fold e-cone's bound (∫κ_g² = 15.339)."""
     from helpers import run_script
 
     lam1 = (1.0 / 1.5) ** 0.25
@@ -203,15 +206,21 @@ def test_anticone_demo_folds_into_a_two_fold_econe(tmp_path):
         run_script("demos/anticone.py", ["--quick", "--out", str(out)], nprocs=nprocs, timeout=900)
         table = json.loads((out / "anticone.json").read_text())
         assert (out / "anticone.png").stat().st_size > 0
-        (r,) = table["runs"]
+        assert (out / "anticone_branches.png").stat().st_size > 0
+        r, b3 = table["runs"]
         assert r["converged"] and r["stable"] is True and r["flat"] is False, r["failure"]
+        assert b3["start"] == "class-3" and b3["converged"] and b3["n_folds"] == 3, b3["failure"]
+        assert b3["symmetry"]["class_stable"] is True and b3["symmetry"]["index"] == 2
+        assert b3["symmetry"]["full_residual"] < 1e-9 and b3["stable"] is False
+        assert table["predicted"]["s=0"]["n=3"]["kappa_g2"] == pytest.approx(15.339, abs=1e-3)
+        assert r["excess_energy"] < b3["excess_energy"] < b3["bending_ideal"]
         assert r["excess"] == pytest.approx(2 * math.pi * (lam1 ** -2 - 1), rel=1e-12)
         assert table["predicted"]["s=0"]["n=2"]["kappa_g2"] == pytest.approx(5.460, abs=1e-3)
         assert r["n_folds"] == 2
         assert 20.0 < r["latitude_max_deg"] < r["latitude_max_predicted_deg"] == pytest.approx(32.977, abs=1e-3)
         assert 0 < r["excess_energy"] < r["bending_ideal_2fold"], (r["excess_energy"], r["bending_ideal_2fold"])
         assert r["stretching_excess"] > 0
-        E[nprocs] = r["energy"]["total"]
+        E[nprocs] = (r["energy"]["total"], b3["energy"]["total"])
     assert E[2] == pytest.approx(E[1], rel=1e-8)
 
 
