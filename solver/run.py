@@ -1066,24 +1066,21 @@ class Session:
 
 def _continue_h(sc: Scene, P, h_from: float, comm) -> dict:
     """A solve from the state held at ``h_from``: continuation in h to ``sc.h`` (first step the whole
-    way; halved on failure). The 2D paper's model scales its multiplier (a membrane stress ∝ h) with h."""
+    way; halved on failure). The 2D paper's model scales its multiplier (a membrane stress ∝ h) with h
+    (:meth:`~nemablend.solver.sheet2d.Sheet2D.set_h`, from the h of the last converged solve: the state
+    a failed step is restored to)."""
     from nemablend.solver.continuation import ContinuationError, continuation
 
     rec: dict = {"start": "previous", "steps": [], "failure": None, "h_from": h_from}
     is3d = sc.is3d
-    last = [h_from]
     constrained = not is3d and P.constrained
 
     def step():
         hv = float(P.h.value)
         if is3d:
             return P.solve_step(f"h={hv:.4g}")
-        if constrained:
-            P.lam.x.array[:] *= hv / last[0]
-            P.lam.x.scatter_forward()
-        r = P.solve(f"{sc.name} h={hv:.4g}")
-        last[0] = hv
-        return r
+        P.set_h(hv)  # (the continuation has set the Constant already)
+        return P.solve(f"{sc.name} h={hv:.4g}")
 
     def on_step(x):
         _append_step(rec["steps"], _step_record("h", x.value, x.iterations, x.stable, x.negative_eigenvalues, x.energy))

@@ -347,6 +347,9 @@ class Sheet2D:
         if held_ends and support is None:
             raise Sheet2DError("held ends need the three support points that remove the remaining rigid motions")
         self.timings = {"setup": time.perf_counter() - t0}
+        # the h the multiplier belongs to (see set_h): None is the h Constant's current value
+        self._lam_h: float | None = None
+        self._solved_h: float | None = None  # the h of the last converged solve
         self._forms()
 
     # ------------------------------------------------------------------ model
@@ -664,15 +667,46 @@ class Sheet2D:
                     st["kap"] = float(self.kappa.value) * 2 * float(self.h.value)
                 st["viol_prev"] = viol
 
-        res, total_its, _ = outer_loop(
-            inner, check, update, n_outer,
-            lambda: (f"{label}: outer loop did not converge in {n_outer} loops "
-                     f"(max|P_Q(det C - 1)| = {st['viol']:.3e}, lag change {st['change']:.3e})"),
-            self.history, solve_index, label)
+        try:
+            res, total_its, _ = outer_loop(
+                inner, check, update, n_outer,
+                lambda: (f"{label}: outer loop did not converge in {n_outer} loops "
+                         f"(max|P_Q(det C - 1)| = {st['viol']:.3e}, lag change {st['change']:.3e})"),
+                self.history, solve_index, label)
+        except BaseException:  # the multiplier is taken to be restored to the last converged state's (set_h)
+            self._lam_h = self._solved_h
+            raise
+        self._lam_h = self._solved_h = float(self.h.value)
         if lagged:  # evaluate the energy of the consistent functional at y_lag = y
             self.y_lag.x.array[:] = self.y.x.array
             self.y_lag.x.scatter_forward()
         return dataclasses.replace(res, iterations=total_its)
+
+    def set_h(self, h: float) -> None:
+        """Set the half-thickness to ``h``; the paper's model also scales its multiplier λ by h / h_λ.
+
+        λ is a membrane stress (∝ h, like the stretching energy), so λ·h/h_λ is the multiplier's
+        first guess at the new h. h_λ, the h the multiplier belongs to, is:
+
+        - after a converged :meth:`solve`: the h of that solve;
+        - after :meth:`set_h` (without a solve since): the h set, so that set_h(h₂) then set_h(h₃)
+          scales by h₃/h₁ in all;
+        - after a failed solve: again the h of the last converged solve, as the caller is expected to
+          restore that solve's state (a :func:`~nemablend.solver.continuation.continuation` does);
+          a caller that goes on from the failed iterate scales an iterate that belongs to no h;
+        - before any solve: the h Constant's value at the call (a multiplier set by hand before the
+          first solve, e.g. the sphere zone's at the scene's h, is taken to be at the h then set).
+
+        Without the multiplier (the free-thickness and the stretching-only models) only h is set.
+        The h of the forms changes with no recompilation (h is a Constant).
+        """
+        h = float(h)
+        if self.constrained:
+            h_lam = self._lam_h if self._lam_h is not None else float(self.h.value)
+            self.lam.x.array[:] *= h / h_lam
+            self.lam.x.scatter_forward()
+        self.h.value = h
+        self._lam_h = h
 
     # ------------------------------------------------------------------ results
     def energies(self) -> dict:
@@ -936,7 +970,6 @@ class FlatBranch2D:
         self.flat, self.full = self.P["flat"], self.P["full"]
         self.flat.bcs.append(flat_subspace_bc(self.flat))
         self.comm = msh.comm
-        self._last_h: float | None = None
 
     def continuation_s(self, target: float, step: float = 0.25) -> list:
         """From the reference at s₀ (an exact equilibrium) to ``target`` on the flat subspace."""
@@ -951,16 +984,16 @@ class FlatBranch2D:
     def state(self, h: float) -> dict:
         """Solve the flat state at half-thickness h (from the current one) and certify it on the full space.
 
+        The paper's model starts from the multiplier scaled by :meth:`Sheet2D.set_h` from the h of the
+        last state (the first call: :meth:`continuation_s`'s, at ``opts.h``).
+
         Raises:
             Sheet2DError: the full residual at the flat state exceeds 10·max(atol, 1e-10).
         """
         fl, full = self.flat, self.full
         t0 = time.perf_counter()
-        if fl.constrained and self._last_h:  # the multiplier scales like the stretching energy (∝ h)
-            fl.lam.x.array[:] *= h / self._last_h
-        fl.h.value = h
+        fl.set_h(h)  # the multiplier from the last state's h (continuation_s's or the last state's)
         r = fl.solve(f"flat h={h:.4g}")
-        self._last_h = h
         full.h.value, full.s.value = h, float(fl.s.value)
         full.y.x.array[:] = fl.y.x.array
         if getattr(full, "y_lag", None) is not None:  # the lagged C0-IP moment: at the converged state, y_lag = y

@@ -433,9 +433,7 @@ def critical_2d(folder: Path, model: str, nx: int, ny: int, cfg: StudyConfig, co
     rec = []
 
     def evaluate(h):
-        P.h.value = h
-        if P.constrained:  # the multiplier scales like the stretching energy (∝ h)
-            P.lam.x.array[:] *= h / rec[-1]["h"] if rec else 1.0
+        P.set_h(h)  # the multiplier ∝ h, from the previous point's h (the first: the session's, = hi)
         r = P.solve(f"{model} flat h={h:.4g}")
         zmax = comm.allreduce(float(np.abs(P.y.x.array.reshape(-1, 3)[:, 2]).max(initial=0.0)), op=MPI.MAX)
         rec.append({"h": h, "negative_eigenvalues": r.negative_eigenvalues, "null_pivots": r.zero_pivots,

@@ -333,3 +333,41 @@ def test_shape_diagnostics_of_a_flat_sheet_report_flat_and_of_the_zone_its_radiu
     R = shape_diagnostics(P)["midsurface"]["sphere_radius"]
     assert abs(R / zone.R - 1) < 1e-10, (R, zone.R)  # the P2 nodes lie on the sphere; the vertices are nodes
     P.destroy()
+
+
+def test_set_h_scales_the_multiplier_from_the_h_it_belongs_to():
+    """``Sheet2D.set_h``: the paper's model's multiplier is a membrane stress (∝ h), so set_h(h₂) after a
+    converged solve at h₁ multiplies λ by h₂/h₁ exactly (the same floating-point product); a second
+    set_h(h₃) scales from h₂, the h just set (h₃/h₁ in all, to round-off). After a failed solve λ is
+    taken to be restored to the last converged state (as a continuation restores it), so the next set_h
+    scales from h₁ again, not from the h the failed solve ran at. Before any solve: from the h
+    Constant's value (a multiplier set by hand)."""
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+    from nemablend.solver.newton import NewtonError
+
+    sets = ["solver.verbose=false", "output.fields=false", "output.png=false", "domain.cells=[8, 4]",
+            "model=2d-blended", "h=0.01"]
+    with run.Session(scn.load("ribbon-segment", sets)) as S:
+        P = S.problem
+        P.lam.x.array[:] = 3.0  # by hand, before any solve: at the Constant's h = 0.01
+        P.set_h(0.005)
+        assert float(P.h.value) == 0.005 and np.all(P.lam.x.array == 3.0 * (0.005 / 0.01))
+        P.set_h(0.01)
+        assert S.solve().summary["converged"]
+        y1, lam1 = P.y.x.array.copy(), P.lam.x.array.copy()
+        assert np.abs(lam1).max() > 1e-3  # a multiplier that scaling can change
+        P.set_h(0.007)
+        assert float(P.h.value) == 0.007 and np.array_equal(P.lam.x.array, lam1 * (0.007 / 0.01))
+        P.set_h(0.005)
+        assert np.allclose(P.lam.x.array, lam1 * (0.005 / 0.01), rtol=4e-16, atol=0)
+        max_it = P.newton.opts.max_it
+        P.newton.opts.max_it = 1  # from the h = 0.01 state at h = 0.005: one Newton iteration is not enough
+        try:
+            with pytest.raises(NewtonError):
+                P.solve("set_h test (fails)")
+        finally:
+            P.newton.opts.max_it = max_it
+        P.y.x.array[:], P.lam.x.array[:], P.h.value = y1, lam1, 0.01  # what a continuation restores
+        P.set_h(0.007)
+        assert np.array_equal(P.lam.x.array, lam1 * (0.007 / 0.01))
