@@ -572,7 +572,7 @@ def _lift2d(sc: Scene, prob, comm) -> dict:
                               start=dataclasses.replace(sc.start, kind="sphere", perturbation=None, seed=None))
     t0 = time.perf_counter()
     msh, info = mesh_2d(sub, comm)
-    P = sheet_problem(sub, msh, comm, prefix="lift2d_")
+    P = sheet_problem(sub, msh, comm, prefix=f"{prob.opts.prefix}lift2d_")  # unique: the session's own
     rec = _solve_sheet(sub, P, None, comm)
     if rec["failure"] is not None:
         P.destroy()
@@ -942,6 +942,20 @@ def solve(sc: Scene, outdir: str | Path | None = None, comm=MPI.COMM_WORLD, exis
     return res
 
 
+_SESSIONS = [0]  # the number the next session_prefix draws (this process)
+
+
+def session_prefix(kind: str, comm=MPI.COMM_WORLD) -> str:
+    """A PETSc options prefix ``<kind><n>_`` unique in the process, the same on every rank of ``comm``.
+
+    Collective: n is the largest next number over the ranks, so it is new on each of them even if
+    some ranks drew prefixes for sessions of their own (on a sub-communicator) in between.
+    """
+    n = comm.allreduce(_SESSIONS[0], op=MPI.MAX)
+    _SESSIONS[0] = n + 1
+    return f"{kind}{n}_"
+
+
 class Session:
     """A scene's mesh and problem, built once and solved one or more times with the same kernels.
 
@@ -956,13 +970,19 @@ class Session:
     :class:`~nemablend.solver.slab3d.SlabProblem`) for a study's own measurements between solves
     (``msh`` and ``minfo``: the 2D mesh and its record). ``close()``, or the end of a ``with`` block,
     frees it. Collective: create and solve it on every rank with the same scene.
+
+    ``prefix`` is the PETSc options prefix of the problem's solvers; by default each session draws its
+    own (:func:`session_prefix`: ``sheet2d<n>_``, ``ribbon3d<n>_`` or ``slab3d<n>_``), so two live
+    sessions never share PETSc options. A prefix given is used as it is (the caller keeps it unique).
     """
 
-    def __init__(self, sc: Scene, comm=MPI.COMM_WORLD, *, resolved: bool = False):
+    def __init__(self, sc: Scene, comm=MPI.COMM_WORLD, *, resolved: bool = False, prefix: str | None = None):
         from nemablend.solver.jitstats import JitStats
 
         self.comm = comm
         self.scene = sc if resolved else resolve(sc)
+        kind = "sheet2d" if not self.scene.is3d else "ribbon3d" if self.scene.domain.kind == "ribbon" else "slab3d"
+        self.prefix: str = prefix if prefix is not None else session_prefix(kind, comm)
         self.solves = 0
         self.h: float | None = None  #: the half-thickness of the state held (None: nothing solved yet)
         self.problem: Any = None
@@ -979,7 +999,7 @@ class Session:
             self.msh, self.minfo = mesh_2d(sc, comm)
         _check_activation(sc, self.msh)
         with timer("setup"):  # spaces, forms (their JIT is counted by the summary's "compile")
-            self.problem = P = sheet_problem(sc, self.msh, comm,
+            self.problem = P = sheet_problem(sc, self.msh, comm, prefix=self.prefix,
                                              vertex_source=_vertex_director(sc, self.msh, self.minfo))
         mi = self.minfo
         print0(f"[{sc.name}] model {sc.model}, h = {sc.h}, s0 = {sc.s0} -> s = {sc.s}, P{P.opts.degree}, "
@@ -988,7 +1008,7 @@ class Session:
 
     def _build_3d(self) -> None:
         sc, comm = self.scene, self.comm
-        self.problem = prob = slab_problem(sc, comm, prefix="ribbon3d_" if sc.domain.kind == "ribbon" else "slab3d_")
+        self.problem = prob = slab_problem(sc, comm, prefix=self.prefix)
         self._timer.phases.update({("setup" if k == "compile" else k): v for k, v in prob.timer.phases.items()})
         print0(f"[{sc.name}] 3D slab, h = {sc.h}, P{prob.opts.degree} (q = {prob.opts.quadrature}), size {prob.size:.3g}, "
                f"{sc.discretisation.layers} layer(s), dofs {prob.dofs()}, {comm.size} rank(s)", comm=comm)

@@ -152,3 +152,35 @@ def test_flat_branch_of_a_scene_and_the_study_bisection_agree_with_the_flat_subs
     for st in states:
         assert by_h[st["h"]]["stable"] is st["stable"] and by_h[st["h"]]["z_max"] < 1e-10
         assert _close(by_h[st["h"]]["energy"], st["energy"], 1e-9)
+
+
+@pytest.mark.mpi
+def test_two_live_sessions_of_one_kind_have_their_own_petsc_options():
+    """Each session draws its own PETSc options prefix (``run.session_prefix``; the same on every rank):
+    an option set under one session's prefix (MUMPS's ordering ICNTL(7) = 2, AMF) reaches that session's
+    factorisation only; the other keeps MUMPS's default (7, automatic). Solved interleaved, at h = 0.01
+    and then 0.007, both reach the same energies (the ordering changes round-off only: 1e-10, as above)."""
+    from mpi4py import MPI
+    from petsc4py import PETSc
+
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    sc = scn.load("ribbon-segment", QUIET + ["domain.cells=[8, 4]", "model=2d-blended", "h=0.01"])
+    with run.Session(sc) as A, run.Session(sc) as B:
+        assert A.prefix != B.prefix and A.prefix.startswith("sheet2d") and B.prefix.startswith("sheet2d")
+        assert len(set(MPI.COMM_WORLD.allgather(A.prefix))) == 1
+        assert A.problem.opts.prefix == A.prefix and run.session_prefix("sheet2d") not in (A.prefix, B.prefix)
+        key = f"{A.prefix}mat_mumps_icntl_7"
+        PETSc.Options()[key] = 2
+        try:
+            out = [A.solve().summary, B.solve().summary, A.solve(h=0.007).summary, B.solve(h=0.007).summary]
+            icntl7 = [S.problem.newton.ksp.getPC().getFactorMatrix().getMumpsIcntl(7) for S in (A, B)]
+        finally:
+            PETSc.Options().delValue(key)
+        assert A.problem.newton.ksp.getOptionsPrefix() == A.prefix
+    assert icntl7 == [2, 7]
+    assert all(s["converged"] and s["stable"] for s in out), [s["failure"] for s in out]
+    assert _close(out[0]["energy"]["total"], out[1]["energy"]["total"])
+    assert _close(out[2]["energy"]["total"], out[3]["energy"]["total"])
+    assert out[2]["h"] == out[3]["h"] == 0.007
