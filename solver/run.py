@@ -572,7 +572,7 @@ def _lift2d(sc: Scene, prob, comm) -> dict:
                               start=dataclasses.replace(sc.start, kind="sphere", perturbation=None, seed=None))
     t0 = time.perf_counter()
     msh, info = mesh_2d(sub, comm)
-    P = sheet_problem(sub, msh, comm, prefix="lift2d_")
+    P = sheet_problem(sub, msh, comm, prefix=f"{prob.opts.prefix}lift2d_")  # unique: the session's own
     rec = _solve_sheet(sub, P, None, comm)
     if rec["failure"] is not None:
         P.destroy()
@@ -942,6 +942,20 @@ def solve(sc: Scene, outdir: str | Path | None = None, comm=MPI.COMM_WORLD, exis
     return res
 
 
+_SESSIONS = [0]  # the number the next session_prefix draws (this process)
+
+
+def session_prefix(kind: str, comm=MPI.COMM_WORLD) -> str:
+    """A PETSc options prefix ``<kind><n>_`` unique in the process, the same on every rank of ``comm``.
+
+    Collective: n is the largest next number over the ranks, so it is new on each of them even if
+    some ranks drew prefixes for sessions of their own (on a sub-communicator) in between.
+    """
+    n = comm.allreduce(_SESSIONS[0], op=MPI.MAX)
+    _SESSIONS[0] = n + 1
+    return f"{kind}{n}_"
+
+
 class Session:
     """A scene's mesh and problem, built once and solved one or more times with the same kernels.
 
@@ -956,13 +970,19 @@ class Session:
     :class:`~nemablend.solver.slab3d.SlabProblem`) for a study's own measurements between solves
     (``msh`` and ``minfo``: the 2D mesh and its record). ``close()``, or the end of a ``with`` block,
     frees it. Collective: create and solve it on every rank with the same scene.
+
+    ``prefix`` is the PETSc options prefix of the problem's solvers; by default each session draws its
+    own (:func:`session_prefix`: ``sheet2d<n>_``, ``ribbon3d<n>_`` or ``slab3d<n>_``), so two live
+    sessions never share PETSc options. A prefix given is used as it is (the caller keeps it unique).
     """
 
-    def __init__(self, sc: Scene, comm=MPI.COMM_WORLD, *, resolved: bool = False):
+    def __init__(self, sc: Scene, comm=MPI.COMM_WORLD, *, resolved: bool = False, prefix: str | None = None):
         from nemablend.solver.jitstats import JitStats
 
         self.comm = comm
         self.scene = sc if resolved else resolve(sc)
+        kind = "sheet2d" if not self.scene.is3d else "ribbon3d" if self.scene.domain.kind == "ribbon" else "slab3d"
+        self.prefix: str = prefix if prefix is not None else session_prefix(kind, comm)
         self.solves = 0
         self.h: float | None = None  #: the half-thickness of the state held (None: nothing solved yet)
         self.problem: Any = None
@@ -979,7 +999,7 @@ class Session:
             self.msh, self.minfo = mesh_2d(sc, comm)
         _check_activation(sc, self.msh)
         with timer("setup"):  # spaces, forms (their JIT is counted by the summary's "compile")
-            self.problem = P = sheet_problem(sc, self.msh, comm,
+            self.problem = P = sheet_problem(sc, self.msh, comm, prefix=self.prefix,
                                              vertex_source=_vertex_director(sc, self.msh, self.minfo))
         mi = self.minfo
         print0(f"[{sc.name}] model {sc.model}, h = {sc.h}, s0 = {sc.s0} -> s = {sc.s}, P{P.opts.degree}, "
@@ -988,7 +1008,7 @@ class Session:
 
     def _build_3d(self) -> None:
         sc, comm = self.scene, self.comm
-        self.problem = prob = slab_problem(sc, comm, prefix="ribbon3d_" if sc.domain.kind == "ribbon" else "slab3d_")
+        self.problem = prob = slab_problem(sc, comm, prefix=self.prefix)
         self._timer.phases.update({("setup" if k == "compile" else k): v for k, v in prob.timer.phases.items()})
         print0(f"[{sc.name}] 3D slab, h = {sc.h}, P{prob.opts.degree} (q = {prob.opts.quadrature}), size {prob.size:.3g}, "
                f"{sc.discretisation.layers} layer(s), dofs {prob.dofs()}, {comm.size} rank(s)", comm=comm)
@@ -1066,24 +1086,21 @@ class Session:
 
 def _continue_h(sc: Scene, P, h_from: float, comm) -> dict:
     """A solve from the state held at ``h_from``: continuation in h to ``sc.h`` (first step the whole
-    way; halved on failure). The 2D paper's model scales its multiplier (a membrane stress ∝ h) with h."""
+    way; halved on failure). The 2D paper's model scales its multiplier (a membrane stress ∝ h) with h
+    (:meth:`~nemablend.solver.sheet2d.Sheet2D.set_h`, from the h of the last converged solve: the state
+    a failed step is restored to)."""
     from nemablend.solver.continuation import ContinuationError, continuation
 
     rec: dict = {"start": "previous", "steps": [], "failure": None, "h_from": h_from}
     is3d = sc.is3d
-    last = [h_from]
     constrained = not is3d and P.constrained
 
     def step():
         hv = float(P.h.value)
         if is3d:
             return P.solve_step(f"h={hv:.4g}")
-        if constrained:
-            P.lam.x.array[:] *= hv / last[0]
-            P.lam.x.scatter_forward()
-        r = P.solve(f"{sc.name} h={hv:.4g}")
-        last[0] = hv
-        return r
+        P.set_h(hv)  # (the continuation has set the Constant already)
+        return P.solve(f"{sc.name} h={hv:.4g}")
 
     def on_step(x):
         _append_step(rec["steps"], _step_record("h", x.value, x.iterations, x.stable, x.negative_eigenvalues, x.energy))
