@@ -68,7 +68,8 @@ def record(s: dict, wall: float, start: str) -> dict:
     sym = s.get("symmetry_class")
     if sym:  # a branch solved in its symmetry class: its certificates there and on the full space
         row["symmetry"] = {k: sym[k] for k in ("group", "class_stable", "class_negative_eigenvalues", "index",
-                                               "negative_eigenvalues", "full_residual", "symmetry_defect")}
+                                               "negative_eigenvalues", "rotation_class_negative_eigenvalues",
+                                               "full_residual", "symmetry_defect")}
     if ec.get("n_folds") == 2:
         row["bending_ideal_2fold"] = ec.get("bending_ideal")
     if en and bound:

@@ -43,7 +43,7 @@ A linear subspace (``subspace``: a matrix B with l²-orthonormal columns). The N
 e(u₀ + B c) over c: every step solves (BᵀHB + α BᵀMB) δc = −BᵀR and moves by δu = B δc, the
 residual it converges is BᵀR and its inertia is that of BᵀHB. With B the basis of a symmetry class
 (``solver/symmetry.py``) this finds the states that are minima within the class but saddles on the
-full space; :meth:`InertiaNewton.full_inertia` then counts their unstable directions on the full space.
+full space; :meth:`InertiaNewton.inertia_ladder` then counts their unstable directions on the full space.
 """
 from __future__ import annotations
 
@@ -248,7 +248,6 @@ class InertiaNewton:
             self.Ar: PETSc.Mat | None = None
             self.Mr = self.M.PtAP(subspace)
             self.br, self.dxr = subspace.createVecRight(), subspace.createVecRight()
-        self.ksp_full: PETSc.KSP | None = None
 
         self.ksp = PETSc.KSP().create(self.comm)
         self.ksp.setOptionsPrefix(self.opts.prefix)
@@ -394,37 +393,43 @@ class InertiaNewton:
             return -1, -1
         return neg, null
 
-    def full_inertia(self, shifts: Sequence[float]) -> list[dict]:
-        """Negative pivots of H ± εM on the full space at the current u, for each ε in ``shifts``.
+    def inertia_ladder(self, shifts: Sequence[float], basis: PETSc.Mat | None = None) -> list[dict]:
+        """Negative pivots of H ± εM at the current u, for each ε in ``shifts``: on the full space, or
+        on the span of ``basis``'s columns (BᵀHB ± εBᵀMB: the eigenvalues of H restricted to it).
 
         For a state found in a subspace whose Newton has no Dirichlet conditions (a free sheet), H has
         the rigid motions as (near-)null vectors, so the unshifted inertia is ill-posed; the counts of
         H + εM (eigenvalues below −ε) and H − εM (below +ε) bracket them instead. Where the two differ
-        by exactly the number of rigid motions the window is clean, and the count of H + εM there is
-        the state's index (the number of unstable directions). A second KSP (prefix ``<prefix>full_``)
-        factorises without null-pivot detection (the shifted matrices are regular).
+        by exactly the number of null directions the window is clean, and the count of H + εM there is
+        the number of negative eigenvalues. A KSP of its own (prefix ``<prefix>ladder_``) factorises
+        without null-pivot detection (the shifted matrices are regular).
         """
         self._hessian()
-        if self.ksp_full is None:
-            self.ksp_full = PETSc.KSP().create(self.comm)
-            prefix = f"{self.opts.prefix}full_"
-            self.ksp_full.setOptionsPrefix(prefix)
-            popts = PETSc.Options()
-            for key, val in self.opts.petsc_options.items():
-                if key not in ("mat_mumps_icntl_24", "mat_mumps_cntl_3"):
-                    popts[f"{prefix}{key}"] = val
-            self.ksp_full.setFromOptions()
-        W = self.A.duplicate(copy=True)
+        ksp = PETSc.KSP().create(self.comm)
+        prefix = f"{self.opts.prefix}ladder_"
+        ksp.setOptionsPrefix(prefix)
+        popts = PETSc.Options()
+        for key, val in self.opts.petsc_options.items():
+            if key not in ("mat_mumps_icntl_24", "mat_mumps_cntl_3"):
+                popts[f"{prefix}{key}"] = val
+        ksp.setFromOptions()
+        if basis is None:
+            W, Mb = self.A.duplicate(copy=True), self.M
+        else:
+            W, Mb = self.A.PtAP(basis), self.M.PtAP(basis)
         out, applied = [], 0.0
         for eps in shifts:
             row = {"shift": float(eps)}
             for sign, key in ((1.0, "below_minus_shift"), (-1.0, "below_plus_shift")):
-                W.axpy(sign * eps - applied, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+                W.axpy(sign * eps - applied, Mb, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
                 applied = sign * eps
-                ok, neg, _ = self._factor(W, self.ksp_full)
+                ok, neg, _ = self._factor(W, ksp)
                 row[key] = neg if ok else None
             out.append(row)
-        W.destroy()
+        for obj in (ksp, W) + ((Mb,) if basis is not None else ()):
+            obj.destroy()
+        for key in self.opts.petsc_options:
+            popts.delValue(f"{prefix}{key}")
         return out
 
     def negative_curvature_direction(self, iterations: int = 40) -> tuple[PETSc.Vec, float]:
@@ -777,8 +782,6 @@ class InertiaNewton:
         extra = (self.Auu, self.Auz, self.Azz, self.C, self.Ct, self.PtAP, self.bz) if self.aux is not None else ()
         if self.B is not None:
             extra += tuple(m for m in (self.Ar, self.Mr, self.br, self.dxr) if m is not None)
-        if self.ksp_full is not None:
-            extra += (self.ksp_full,)
         for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old, self.acc, self.r_save) + extra:
             obj.destroy()
 

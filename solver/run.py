@@ -419,13 +419,13 @@ def symmetry_reflections(sc: Scene) -> bool:
 
 #: null directions of a free sheet's Hessian at an equilibrium: the rigid motions
 RIGID_MOTIONS = 6
-#: the shifts ε of the full-space inertia ladder (:meth:`InertiaNewton.full_inertia`)
+#: the shifts ε of the full-space inertia ladder (:meth:`InertiaNewton.inertia_ladder`)
 INDEX_SHIFTS = tuple(10.0 ** -k for k in range(2, 15))
 
 
 def _symmetry_certificate(P) -> dict:
     """The full-space record of a state solved in a symmetry class: its full residual, how symmetric it
-    is, the inertia ladder of H ± εM (:meth:`InertiaNewton.full_inertia`) and two counts read from it.
+    is, the inertia ladder of H ± εM (:meth:`InertiaNewton.inertia_ladder`) and two counts read from it.
 
     At a shift ε the counts of H − εM and H + εM differ by the eigenvalues in (−ε, ε). Besides the
     ``RIGID_MOTIONS``, a defect centred on a disk has one more null direction in the continuum, the
@@ -438,13 +438,26 @@ def _symmetry_certificate(P) -> dict:
     - ``index``: the count below −ε where exactly one more eigenvalue lies in (−ε, ε) (taken to be the
       reference rotation: the smallest non-rigid one), else as above: the unstable directions of the
       state. None where the windows disagree.
+
+    With the reflections (D_n), the same ladder on the fields that change sign under them (the class
+    of the rotations about the axis: the rigid one, exactly null, and the reference rotation) gives
+    ``rotation_class_negative_eigenvalues``, read where only the rigid rotation lies in (−ε, ε): a
+    second, independent reading of how many of the negative eigenvalues are rotations, so
+    ``negative_eigenvalues − rotation_class_negative_eigenvalues`` should be the ``index``.
     """
-    from nemablend.solver.symmetry import symmetry_defect
+    from nemablend.solver.symmetry import dihedral_basis, symmetry_defect
 
     nw, basis = P.newton, P.symmetry
     class_res = nw.residual_norm()
     full_res = nw.b.norm()
-    ladder = nw.full_inertia(INDEX_SHIFTS)
+    ladder = nw.inertia_ladder(INDEX_SHIFTS)
+    rot = None
+    if basis.reflections:
+        a2 = dihedral_basis(P.V, basis.n, mirror_sign=-1)
+        rl = [r for r in nw.inertia_ladder(INDEX_SHIFTS, a2.B) if None not in (r["below_minus_shift"], r["below_plus_shift"])
+              and r["below_plus_shift"] - r["below_minus_shift"] == 1]
+        a2.destroy()
+        rot = min(rl, key=lambda r: r["shift"])["below_minus_shift"] if rl else None
     windows: dict[int, list] = {RIGID_MOTIONS: [], RIGID_MOTIONS + 1: []}
     for r in ladder:
         lo, hi = r["below_minus_shift"], r["below_plus_shift"]
@@ -457,7 +470,8 @@ def _symmetry_certificate(P) -> dict:
             "symmetry_defect": symmetry_defect(P.y, basis), "rigid_motions": RIGID_MOTIONS,
             "inertia_ladder": ladder, "rigid_window": [r["shift"] for r in rigid],
             "rotation_window": [r["shift"] for r in windows[RIGID_MOTIONS + 1]],
-            "negative_eigenvalues": negative, "index": counts.pop() if len(counts) == 1 else None}
+            "negative_eigenvalues": negative, "index": counts.pop() if len(counts) == 1 else None,
+            "rotation_class_negative_eigenvalues": rot}
 
 
 def _solve_sheet(sc: Scene, P, outdir: Path | None, comm) -> dict:

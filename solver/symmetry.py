@@ -101,8 +101,14 @@ def _gathered_nodes(V, comm) -> tuple[np.ndarray, int, int, int]:
 
 
 def dihedral_basis(V, n: int, reflections: bool = True, drop_translation: bool = True,
-                   tol: float = 1e-8) -> SymmetricBasis:
+                   tol: float = 1e-8, mirror_sign: int = 1) -> SymmetricBasis:
     """The basis of the D_n- (or C_n-) invariant fields of the vector space ``V`` (3 components).
+
+    ``mirror_sign = -1`` gives instead the fields that change sign under the reflections,
+    ``u(g x) = χ(g) Q_g u(x)`` with χ = +1 on the rotations, −1 on the reflections (D_n's
+    one-dimensional representation A₂): the class of the rotations about the axis — the rigid one
+    (exact null) and that of the reference about the defect (null in the continuum) — in which no
+    translation lies (``drop_translation`` is ignored).
 
     Args:
         V: a blocked Lagrange space with 3 components on a 2D mesh of the (x, y) plane.
@@ -133,18 +139,23 @@ def dihedral_basis(V, n: int, reflections: bool = True, drop_translation: bool =
             raise SymmetryError(f"the mesh is not invariant under {'D' if reflections else 'C'}_{n}: the node at "
                                 f"({X[bad, 0]:.6g}, {X[bad, 1]:.6g}) has no image (nearest {dist[bad]:.3g} away)")
         perms.append(idx.astype(np.int64))
+    chi = [1.0] * n + [float(mirror_sign)] * (len(mats) - n)  # the character (rotations first)
+    if mirror_sign not in (1, -1) or (mirror_sign == -1 and not reflections):
+        raise SymmetryError(f"mirror_sign {mirror_sign}: +1, or -1 with the reflections")
+    drop_translation = drop_translation and mirror_sign == 1
     P = np.stack(perms)  # (|G|, N)
     rep = P.min(axis=0)  # the orbit's representative: its smallest node id
     reps = np.unique(rep)
-    # fixed space of each representative's stabiliser: in the plane (the mean of the stabiliser's 2 × 2
-    # blocks is the orthogonal projector onto it) plus z, fixed by every element
+    # fixed space of each representative's stabiliser under χ(g) Q_g: in the plane (the mean of the
+    # stabiliser's χ-weighted 2 × 2 blocks is the orthogonal projector onto it) and z (kept if every
+    # stabiliser element has χ = 1)
     basis_of: dict[int, list[np.ndarray]] = {}
     for p in reps:
-        stab = [Q for Q, perm in zip(mats, perms) if perm[p] == p]
-        Pi = sum(Q[:2, :2] for Q in stab) / len(stab)
+        stab = [(c, Q) for c, Q, perm in zip(chi, mats, perms) if perm[p] == p]
+        Pi = sum(c * Q[:2, :2] for c, Q in stab) / len(stab)
         w, v = np.linalg.eigh(0.5 * (Pi + Pi.T))
         vecs = [np.array([v[0, k], v[1, k], 0.0]) for k in range(2) if w[k] > 0.5]
-        basis_of[int(p)] = vecs + [np.array([0.0, 0.0, 1.0])]
+        basis_of[int(p)] = vecs + ([np.array([0.0, 0.0, 1.0])] if all(c > 0 for c, _ in stab) else [])
     held = np.zeros(0, dtype=np.int64)
     drop = None
     if drop_translation:
@@ -164,7 +175,7 @@ def dihedral_basis(V, n: int, reflections: bool = True, drop_translation: bool =
         p = int(rep[i])
         g = int(np.flatnonzero(P[:, p] == i)[0])
         vecs = basis_of[p][:-1] if p == drop else basis_of[p]
-        w = 1.0 / math.sqrt(orbit_size[p])
+        w = chi[g] / math.sqrt(orbit_size[p])
         for k, e in enumerate(vecs):
             val = mats[g] @ e * w
             for c in range(3):

@@ -81,6 +81,20 @@ def test_basis_spans_exactly_the_invariant_fields(n):
     Pu.axpy(-1.0, compat.petsc_vec(g))
     assert Pu.norm() < 1e-12 * compat.petsc_vec(g).norm()
     # dropping the class's one rigid motion (the z of the innermost orbit) removes one column
+    # the fields odd under the mirrors (D_n's A2: the rotations about the axis) are a class of their own:
+    # an azimuthal field with sin(nθ) out of plane is in it, the invariant field above is orthogonal to it
+    a2 = dihedral_basis(V, n, mirror_sign=-1)
+    odd = compat.petsc_vec(_field(V, lambda r, t, x: np.vstack([-r * (1 + r) * np.sin(t), r * (1 + r) * np.cos(t),
+                                                                 r * np.sin(n * t)])))
+    c2 = a2.B.createVecRight()
+    a2.B.multTranspose(odd, c2)
+    Po = odd.duplicate()
+    a2.B.mult(c2, Po)
+    Po.axpy(-1.0, odd)
+    assert Po.norm() < 1e-12 * odd.norm()
+    a2.B.multTranspose(u, c2)
+    assert c2.norm() < 1e-12 * u.norm()
+    a2.destroy()
     held = dihedral_basis(V, n)
     assert held.columns == basis.columns - 1 and len(held.held) >= 1
     for obj in (basis, held):
@@ -110,6 +124,8 @@ def test_nfold_econe_index_is_the_literature_count(n):
     # the summary's certificate is the discrete Hessian's: every negative eigenvalue, the reference
     # rotation's included when this mesh makes it negative (measured: n = 2 has one, -1e-5 < λ < -1e-6)
     assert sym["negative_eigenvalues"] in (sym["index"], sym["index"] + 1)
+    # the extra one is a rotation: the class of the fields odd under the mirrors holds it
+    assert sym["negative_eigenvalues"] - sym["rotation_class_negative_eigenvalues"] == sym["index"]
     assert s["stable"] is (sym["negative_eigenvalues"] == 0)
     assert s["newton_iterations"]["total"] <= 20
 
