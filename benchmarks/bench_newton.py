@@ -51,6 +51,10 @@ VARIANTS: dict[str, dict] = {
     "extrap": {"extrapolate": 6},
     "geo_free": {"geodesic": True, "geodesic_ratio": 1e30},
     "geo_ext": {"geodesic": True, "geodesic_ratio": 1e30, "extrapolate": 6},
+    "trust": {"trust_region": True},
+    "diag": {"shift_metric": "diagonal"},
+    "trust_diag": {"trust_region": True, "shift_metric": "diagonal"},
+    "trust_soft": {"trust_region": True, "tr_shrink": 0.5, "tr_grow": 4.0},
 }
 #: earlier names of variants kept
 ALIASES = {"new": "default"}
@@ -60,17 +64,24 @@ DROPPED = {"old": "lambda = 0 as the first multiplier", "scaled": "the opened sp
 
 
 def _record(store: list):
-    """Wrap InertiaNewton.solve so that every inner solve's history is kept (per AL loop)."""
-    orig = InertiaNewton.solve
+    """Wrap InertiaNewton.solve so that every inner solve's history is kept (per AL loop), and
+    InertiaNewton._factor to count the numeric factorisations (inertia loop, trust region, certificates)."""
+    orig, orig_factor = InertiaNewton.solve, InertiaNewton._factor
+    count = [0]
 
     def solve(self, label: str = ""):
+        count[0] = 0
         res = orig(self, label)
         store.append({"label": label, "iterations": res.iterations, "history": res.history,
-                      "negative": res.negative_eigenvalues, "stable": res.stable})
+                      "negative": res.negative_eigenvalues, "stable": res.stable, "factorisations": count[0]})
         return res
 
-    InertiaNewton.solve = solve
-    return orig
+    def factor(self):
+        count[0] += 1
+        return orig_factor(self)
+
+    InertiaNewton.solve, InertiaNewton._factor = solve, factor
+    return orig, orig_factor
 
 
 def _toml(v) -> str:
@@ -99,7 +110,7 @@ def run(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = Fa
             P = S.problem
             constraint = P.constraint_residual() if P.constrained else None
     finally:
-        InertiaNewton.solve = orig
+        InertiaNewton.solve, InertiaNewton._factor = orig
     # the scene's start for the paper's model (run._solve_sheet): the zone's multiplier
     lam_start = SphereRibbon(sc.s0, sc.s).zone_multiplier(h) if sc.model == "2d-blended" else None
     loops = []
@@ -109,7 +120,8 @@ def run(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = Fa
         loops.append({"iterations": rec["iterations"],
                       "shifted": sum(1 for x in hist if x["shift"] > 0),
                       "unshifted": sum(1 for x in hist if x["shift"] == 0),
-                      "rejected": sum(1 for x in hist if x["step"] == 0),
+                      "rejected": sum(1 for x in hist if x["step"] == 0) + sum(x.get("tr_rejections", 0) for x in hist),
+                      "factorisations": rec["factorisations"],
                       "accelerated": sum(1 for x in acc if x.get("accelerated")),
                       "negative_pivots_end": rec["negative"]})
     mid = s["midsurface"]
@@ -119,6 +131,8 @@ def run(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = Fa
            "iterations": s["newton_iterations"]["total"], "loops": loops,
            "shifted": sum(x["shifted"] for x in loops), "unshifted": sum(x["unshifted"] for x in loops),
            "accelerated": sum(x["accelerated"] for x in loops),
+           "factorisations": sum(x["factorisations"] for x in loops),
+           "rejected": sum(x["rejected"] for x in loops),
            "wall_solve": s["wall_time_s"]["solve"], "timings": s["newton_timings"],
            "energy": s["energy"]["total"], "radius": mid.get("sphere_radius"),
            "end_gap": mid.get("end_gap"), "constraint": constraint,
@@ -127,7 +141,8 @@ def run(model: str, variant: str, nx: int, ny: int, h: float, verbose: bool = Fa
     if not s["converged"]:
         print0(f"[bench_newton] {model} {variant}: FAILED: {s['failure']['reason']}", comm=comm)
     print0(f"[bench_newton] {model:13s} {variant:10s}: {out['iterations']:4d} its "
-           f"(loops {[x['iterations'] for x in loops]}, shifted {out['shifted']}, accelerated {out['accelerated']}), "
+           f"(loops {[x['iterations'] for x in loops]}, shifted {out['shifted']}, accelerated {out['accelerated']}, "
+           f"rejected {out['rejected']}, factorisations {out['factorisations']}), "
            f"solve {out['wall_solve']:.1f} s, E = {out['energy']:.12e}, R = {_fmt(out['radius'], '.5f')}, "
            f"gap {out['end_gap']}, negative pivots {out['negative_eigenvalues']}, stable {out['stable']}", comm=comm)
     return out
@@ -139,13 +154,14 @@ def _fmt(x, spec: str) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| model | variant | Newton its | per AL loop | shifted / unshifted | accelerated | solve s | "
-             "energy | ΔE vs default | R | neg. pivots | its ratio | time ratio |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| model | variant | Newton its | per AL loop | shifted / unshifted | accelerated | rejected | "
+             "factorisations | solve s | energy | ΔE vs default | R | neg. pivots | its ratio | time ratio |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         ref = next((x for x in rows if x["model"] == r["model"] and x["variant"] == "default"), r)
         lines.append(f"| {r['model']} | {r['variant']} | {r['iterations']} | {[x['iterations'] for x in r['loops']]} | "
-                     f"{r['shifted']} / {r['unshifted']} | {r['accelerated']} | {r['wall_solve']:.1f} | "
+                     f"{r['shifted']} / {r['unshifted']} | {r['accelerated']} | {r.get('rejected', '')} | "
+                     f"{r.get('factorisations', '')} | {r['wall_solve']:.1f} | "
                      f"{r['energy']:.12e} | {r['energy'] - ref['energy']:+.1e} | {_fmt(r['radius'], '.5f')} | "
                      f"{r['negative_eigenvalues']} | {r['iterations'] / ref['iterations']:.3f} | "
                      f"{r['wall_solve'] / ref['wall_solve']:.3f} |")

@@ -98,6 +98,18 @@ class NewtonOptions:
     #: after a full step is accepted, try 2, 4, … times it (up to 2**extrapolate) while the energy keeps
     #: falling (energy evaluations only). Off: 156 vs 167 iterations on the 40 × 4 ribbon, same state
     extrapolate: int = 0
+    #: trust region on the energy instead of the line search (:meth:`InertiaNewton._trust_step`): the shift is
+    #: raised above the inertia bound until the step's shift-matrix norm ‖δu‖_M is within a radius Δ, and Δ
+    #: follows ρ = actual / predicted reduction (ρ < 0.25: Δ ← ‖δu‖_M/4; ρ > 0.75 at the boundary: Δ ← 2Δ;
+    #: rejected below ``tr_eta``, then re-solved with the same Hessian and a larger shift)
+    trust_region: bool = False
+    tr_radius0: float | None = None  #: first radius Δ (in the M-norm); None: the first step's own norm
+    tr_eta: float = 1e-4  #: a trust-region step is accepted when ρ > tr_eta
+    tr_shrink: float = 0.25  #: ρ < 0.25: Δ ← tr_shrink·‖δu‖_M
+    tr_grow: float = 2.0  #: ρ > 0.75 with the step on the boundary: Δ ← tr_grow·Δ
+    #: the shift matrix: "mass" (the L2 mass matrix or ``shift_form``) or "diagonal", the diagonal of the
+    #: current Hessian, |H_ii| floored at 1e-8·max |H_jj| (Marquardt's scaling, :meth:`InertiaNewton._diagonal_metric`)
+    shift_metric: str = "mass"
     #: converged at the round-off floor: residual ≤ 1e3·atol, and over this many steps it fell < 2× with the
     #: energy unchanged to 1e-13 relative (see InertiaNewton._stagnated)
     stall_its: int = 3
@@ -318,6 +330,29 @@ class InertiaNewton:
             _assemble_parts(self.A, self.J_parts, self.bcs, diagonal=1.0)
         if self.extra is not None and self.extra.hessian is not None:
             self.extra.hessian(self.A)
+        if self.opts.shift_metric == "diagonal":
+            self._diagonal_metric()
+
+    def _diagonal_metric(self) -> None:
+        """The shift matrix M ← diag(|H_ii|) of the Hessian just assembled (Marquardt's scaling).
+
+        Why: the mass matrix shifts every dof by the same α·(cell area), while the sheet's Hessian spans
+        orders of magnitude between its stiff in-plane (stretching) and soft out-of-plane (bending, ∝ h²)
+        directions. With M = diag(H) the shifted matrix H + αD is, for a diagonally dominant H, close to
+        (1 + α)H in every direction: the shift scales each dof relative to its own stiffness, and the
+        step is invariant under a rescaling of the unknowns (Marquardt 1963; Moré 1978 for the trust-region
+        norm ‖D^½δu‖). |H_ii| keeps D positive where H is indefinite; the floor 1e-8·max keeps D SPD where a
+        diagonal entry vanishes. Dirichlet rows keep their unit diagonal (δu = 0 there anyway).
+        """
+        d = self.A.getDiagonal()
+        d.abs()
+        floor = 1e-8 * d.max()[1]
+        with d.localForm() as loc:
+            np.maximum(loc.array, floor, out=loc.array)
+        self.M.zeroEntries()
+        self.M.setDiagonal(d, addv=PETSc.InsertMode.INSERT_VALUES)
+        self.M.assemble()
+        d.destroy()
 
     def _aux_hessian(self) -> None:
         """∇²e = E_uu + E_uz P + (E_uz P)ᵀ + Pᵀ E_zz P (products reuse their sparsity)."""
@@ -539,6 +574,10 @@ class InertiaNewton:
                                       f"inertia ({neg} negative, {null} null pivots) — the problem is unbounded "
                                       "below or rigid motions are not removed")
             shifts.append(alpha)
+            if o.trust_region:  # the step from a trust region instead of the line search
+                E, rnorm, done, reason = self._trust_step(it, E, rnorm, r0, alpha, history, label)
+                alpha = alpha * o.shift_decrease if alpha > o.shift0 else 0.0
+                continue
             self.ksp.solve(self.b, self.dx)
             if self.ksp.getConvergedReason() <= 0:
                 raise NewtonError(f"{label}: linear solve failed, KSP reason {self.ksp.getConvergedReason()}")
@@ -628,6 +667,118 @@ class InertiaNewton:
                    f"E = {E:.12e}, inertia: {neg} negative / {null} null pivots "
                    f"({'stable' if stable else 'NOT a strict minimum'})", comm=self.comm)
         return res
+
+    def _tr_solve(self) -> float:
+        """δu = −(H + αM)⁻¹R with the current factorisation, into ``self.dx``; returns ‖δu‖_M (Mδu in r_save)."""
+        self.ksp.solve(self.b, self.dx)
+        if self.ksp.getConvergedReason() <= 0:
+            raise NewtonError(f"linear solve failed, KSP reason {self.ksp.getConvergedReason()}")
+        self.dx.scale(-1.0)
+        self.M.mult(self.dx, self.r_save)
+        return float(np.sqrt(max(self.dx.dot(self.r_save), 0.0)))
+
+    def _trust_step(self, it: int, E: float, rnorm: float, r0: float, alpha: float, history: list[dict],
+                    label: str) -> tuple[float, float, int, str]:
+        """One trust-region iteration with the factorised H + αM (α: the inertia-admissible shift).
+
+        The step is δu(σ) = −(H + σM)⁻¹R with σ ≥ α, the smallest σ with ‖δu(σ)‖_M ≤ Δ (up to 10 %):
+        σ comes from Newton's method on 1/‖δu(σ)‖_M − 1/Δ (Moré & Sorensen 1983), whose derivative
+        needs q = (H + σM)⁻¹Mδu, one back-substitution with the same factorisation; 1/‖δu(σ)‖ is concave
+        for σ above the inertia bound, so the iterates approach σ* from below and keep the step outside
+        or on the boundary. Each new σ costs one numeric factorisation (at most 6; then the step is
+        scaled onto the boundary, still a descent direction). ρ = (E − E(u + δu)) / pred with the model's
+        pred = −(R·δu + ½δuᵀHδu), δuᵀHδu = −R·δu − σδuᵀMδu. Radius update (Nocedal & Wright, Alg. 4.1):
+        ρ < 0.25 → Δ = ``tr_shrink``·‖δu‖_M; ρ > 0.75 and ‖δu‖_M ≥ 0.9Δ → Δ = ``tr_grow``·Δ. Accepted if ρ > ``tr_eta`` (or,
+        within round-off of E, if the residual falls, as in the line search); else u is restored and the
+        step re-solved with the same Hessian. Δ lives for one solve; its first value is ``tr_radius0``, or
+        the first step's norm. Returns (E, ‖R‖, done, reason) at the accepted state.
+        """
+        o = self.opts
+        t = time.perf_counter()
+        sigma, factorisations, rejections, secular, t_factor = alpha, 0, 0, 0, 0.0
+        n = self._tr_solve()
+        if it == 1 or getattr(self, "_tr_radius", None) is None:
+            self._tr_radius = o.tr_radius0 if o.tr_radius0 is not None else n
+        self.x.copy(self.x_old)
+        while True:
+            radius = self._tr_radius
+            k = 0
+            while n > 1.1 * radius and k < 6:
+                self.ksp.solve(self.r_save, self.acc)  # q = (H + σM)⁻¹ M δu
+                dMq = self.r_save.dot(self.acc)
+                if not dMq > 0:
+                    break
+                new = sigma + (n / radius - 1.0) * n * n / dMq
+                self.A.axpy(new - sigma, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+                sigma = new
+                t_f = time.perf_counter()
+                ok, neg, null = self._factor()
+                t_factor += time.perf_counter() - t_f
+                factorisations += 1
+                if not (ok and neg == o.expected_negative and null == 0):
+                    raise NewtonError(f"{label}: trust region: H + σM lost its inertia at σ = {sigma:.3e} "
+                                      f"({neg} negative, {null} null pivots)")
+                n = self._tr_solve()
+                k += 1
+                secular += 1
+            scale = min(1.0, radius / n) if n > 1.1 * radius else 1.0
+            if scale < 1.0:
+                self.dx.scale(scale)
+            slope = self.b.dot(self.dx)
+            dMd = self.dx.dot(self.r_save) * scale  # r_save = M δu before the scaling
+            curv = -scale * slope - sigma * dMd  # (cδu)ᵀH(cδu) = c²(−R·δu − σδuᵀMδu), slope = cR·δu
+            pred = -(slope + 0.5 * curv)
+            step_norm = n * scale
+            self.x.waxpy(1.0, self.dx, self.x_old)
+            self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            E_new = self.energy()
+            ared = E - E_new if np.isfinite(E_new) else -np.inf
+            rho = ared / pred if pred > 0 else -np.inf
+            accepted, r_trial = rho > o.tr_eta, False
+            if not accepted and np.isfinite(E_new) and abs(E_new - E) <= 1e-13 * max(abs(E), 1.0):
+                r_trial = True
+                accepted = self._residual() < rnorm  # round-off: ρ is noise, the residual decides
+                rho = 1.0 if accepted else rho
+            if rho < 0.25:
+                self._tr_radius = o.tr_shrink * step_norm
+            elif rho > 0.75 and step_norm >= 0.9 * radius:
+                self._tr_radius = o.tr_grow * radius
+            if accepted:
+                break
+            rejections += 1
+            self.x_old.copy(self.x)
+            self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            if rejections > 40 or sigma > o.shift_max:
+                self._residual()
+                raise NewtonError(f"{label}: trust region: {rejections} rejected steps (energy {E:.12g}, "
+                                  f"residual {rnorm:.3e}, radius {self._tr_radius:.3e})")
+            if r_trial:
+                self._residual()  # b back to R at u
+            elif self.aux is not None:
+                self._update_aux()
+            n = self._tr_solve()  # the unscaled step at σ again (same factorisation)
+        self.timings["factor_solve"] += t_factor
+        self.timings["line_search"] += time.perf_counter() - t - t_factor
+        t = time.perf_counter()
+        rnorm = self._residual()
+        self.timings["assemble"] += time.perf_counter() - t
+        dnorm = self.dx.norm()
+        history.append({"it": it, "energy": E_new, "residual": rnorm, "shift": sigma, "step": 1.0,
+                        "inertia_shift": alpha, "negative_pivots": o.expected_negative, "step_norm": dnorm,
+                        "predicted": pred, "actual": ared, "accelerated": False, "radius": radius, "rho": rho,
+                        "step_norm_M": step_norm,
+                        "tr_rejections": rejections, "tr_factorisations": factorisations, "tr_secular": secular})
+        if o.verbose:
+            print0(f"  [{label or 'newton'}] it {it:3d}  E = {E_new:.12e}  |R| = {rnorm:.3e}  shift = {sigma:.1e} "
+                   f"(inertia {alpha:.1e})  |du|_M = {step_norm:.2e}  radius = {radius:.2e}  rho = {rho:.3f}  "
+                   f"rejected {rejections}  factorisations +{factorisations}", comm=self.comm)
+        done, reason = 0, "max_it"
+        small = rnorm <= 1e3 * max(o.atol, o.rtol * r0)
+        if dnorm <= o.stol * (1.0 + self.x.norm()) and small:
+            done, reason = 1, "step"
+        elif small and self._stagnated(history):
+            done, reason = 1, "round-off floor"
+        return E_new, rnorm, done, reason
 
     def _extrapolate(self, E1: float, curved: bool = False) -> tuple[float, float]:
         """From the accepted full step, double it while the energy falls; u ends at the best step

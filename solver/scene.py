@@ -275,6 +275,9 @@ NEWTON_KEYS = {
     "geodesic": ("bool", None), "geodesic_eps": ("number", "positive"), "geodesic_ratio": ("number", "positive"),
     "extrapolate": ("integer", None), "stall_its": ("integer", None), "escape_saddles": ("bool", None),
     "max_escapes": ("integer", None), "escape_size": ("number", "positive"), "escape_seed": ("integer", None),
+    "trust_region": ("bool", None), "tr_radius0": ("number", "positive-or-none"), "tr_eta": ("number", "unit"),
+    "tr_shrink": ("number", "unit"), "tr_grow": ("number", "above1"),
+    "shift_metric": ("choice", ("mass", "diagonal")),
 }
 
 
@@ -290,6 +293,8 @@ def _newton_options(data: Any) -> dict:
         kind, rng = NEWTON_KEYS[k]
         if kind == "bool":
             out[k] = _bool(key, v)
+        elif kind == "choice":
+            out[k] = _choice(key, v, rng)
         elif kind == "integer":
             out[k] = _integer(key, v, minimum=0)
         elif rng == "unit":

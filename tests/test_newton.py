@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 from scipy.optimize import minimize
 
 from nemablend import compat
@@ -181,3 +182,107 @@ def test_parts_with_interior_facet_terms_get_the_full_sparsity():
     assert one.converged and parts.converged and one.stable and parts.stable
     assert abs(parts.energy - one.energy) < 1e-12 * abs(one.energy), (parts.energy, one.energy)
     assert abs(parts.iterations - one.iterations) <= 1, (parts.iterations, one.iterations)
+
+
+def _solve_buckle(prefix: str, **kw):
+    """The buckling problem (n = 24, from a 1e-3 perturbation of the saddle) solved by the default Newton and,
+    from the same start on the same mesh (same dof layout on any ranks), with the options ``kw``.
+
+    Returns (lever's Newton, its result, reference result, ‖u − s·u_ref‖ / ‖u_ref‖ with the sign s of the
+    mirror symmetry u ↦ −u of the problem, the energy form)."""
+    u, E, bcs = make_problem(24, perturb=1e-3)
+    u0 = u.x.array.copy()
+    ref_newton = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix=prefix + "ref_", verbose=False))
+    ref = ref_newton.solve(prefix + "ref")
+    u_ref = compat.petsc_vec(u).copy()
+    u.x.array[:] = u0
+    newton = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix=prefix, verbose=False, **kw))
+    res = newton.solve(prefix)
+    diff = compat.petsc_vec(u).copy()
+    diff.axpy(-1.0 if diff.dot(u_ref) >= 0 else 1.0, u_ref)
+    rel = diff.norm() / u_ref.norm()
+    for obj in (diff, u_ref):
+        obj.destroy()
+    ref_newton.destroy()
+    return newton, res, ref, rel, E
+
+
+def _same_minimiser(res, ref, rel: float) -> None:
+    """Same certified minimiser. Tolerances: both stop at ‖R‖ ≤ max(1e-10, 1e-9·‖R₀‖) ≈ 1e-10; at a minimiser
+    whose smallest Hessian eigenvalue (relative to the mass) is O(1) that leaves ‖u − u*‖ ~ 1e-9 and an energy
+    error ~ ‖R‖² ≈ 1e-20, so 1e-12 relative in E and 1e-6 relative in u are wide bounds that another
+    stationary state (E different by O(1)) cannot meet."""
+    assert res.converged and res.stable and res.negative_eigenvalues == 0
+    assert abs(res.energy - ref.energy) < 1e-12 * abs(ref.energy), (res.energy, ref.energy)
+    assert rel < 1e-6, rel
+
+
+@pytest.mark.mpi
+def test_trust_region_reaches_the_default_minimiser_and_follows_its_radius_rule():
+    """NewtonOptions.trust_region: the same certified minimiser as the line search, every step within its
+    radius (‖δu‖_M ≤ 1.1Δ, the secular iteration's tolerance) and the radius updated per its definition
+    (ρ < 0.25: Δ' = tr_shrink·‖δu‖_M; ρ > 0.75 on the boundary ‖δu‖_M ≥ 0.9Δ: Δ' = tr_grow·Δ; else Δ' = Δ),
+    checked between consecutive steps whose second had no rejection (a rejection shrinks Δ again)."""
+    newton, res, ref, rel, _ = _solve_buckle("test_tr_", trust_region=True, tr_radius0=1e-3)
+    _same_minimiser(res, ref, rel)
+    hist = [h for h in res.history if h["step"] > 0]
+    o = newton.opts
+    assert hist[0]["radius"] <= 1e-3  # the first radius is tr_radius0 (or smaller after a rejection)
+    for h in hist:
+        assert h["step_norm_M"] <= 1.1 * h["radius"] * (1 + 1e-12), h
+        assert h["shift"] >= h["inertia_shift"]
+    # the radius bound was active: the shift was raised above the inertia bound to meet it
+    assert sum(1 for h in hist if h["shift"] > h["inertia_shift"]) >= 3
+    checked = 0
+    for h, nxt in zip(hist, hist[1:]):
+        if nxt["tr_rejections"]:
+            continue
+        if h["rho"] < 0.25:
+            expect = o.tr_shrink * h["step_norm_M"]
+        elif h["rho"] > 0.75 and h["step_norm_M"] >= 0.9 * h["radius"]:
+            expect = o.tr_grow * h["radius"]
+        else:
+            expect = h["radius"]
+        assert abs(nxt["radius"] - expect) <= 1e-12 * expect, (h, nxt)
+        checked += 1
+    assert checked >= 5
+    newton.destroy()
+
+
+@pytest.mark.mpi
+def test_diagonal_shift_metric_reaches_the_default_minimiser_and_is_the_hessian_diagonal():
+    """NewtonOptions.shift_metric = "diagonal": the same certified minimiser, and the shift matrix is
+    diag(|H_ii|) of the Hessian at the final state (the certificate assembles it there), checked against
+    the Hessian assembled here from the energy form, with no off-diagonal entries left."""
+    import dolfinx.fem.petsc
+
+    newton, res, ref, rel, E = _solve_buckle("test_diag_", shift_metric="diagonal")
+    _same_minimiser(res, ref, rel)
+    # the Hessian of the energy at the final u, assembled independently of the Newton's matrices
+    w = newton.u
+    V = w.function_space
+    v, du = ufl.TestFunction(V), ufl.TrialFunction(V)
+    J = compat.form(ufl.derivative(ufl.derivative(E, w, v), w, du))
+    H = dolfinx.fem.petsc.assemble_matrix(J, bcs=newton.bcs, diagonal=1.0)
+    H.assemble()
+    d = np.abs(H.getDiagonal().array)
+    d = np.maximum(d, 1e-8 * newton.comm.allreduce(d.max(), op=MPI.MAX))
+    m = newton.M.getDiagonal().array
+    assert np.allclose(m, d, rtol=1e-12, atol=0.0)
+    fro2 = newton.M.norm(PETSc.NormType.NORM_FROBENIUS) ** 2
+    assert abs(fro2 - newton.comm.allreduce(float(np.sum(m ** 2)), op=MPI.SUM)) <= 1e-12 * fro2
+    H.destroy()
+    newton.destroy()
+
+
+def test_scene_accepts_the_new_newton_keys():
+    """The levers are scene options (``--set solver.newton.X``), checked like the others."""
+    from nemablend.solver import scene
+
+    opts = scene._newton_options({"trust_region": True, "tr_radius0": 0.1, "shift_metric": "diagonal"})
+    assert opts == {"trust_region": True, "tr_radius0": 0.1, "shift_metric": "diagonal"}
+    NewtonOptions(**opts)  # every key is a NewtonOptions field
+    with pytest.raises(scene.SceneError):
+        scene._newton_options({"shift_metric": "identity"})
+    with pytest.raises(scene.SceneError):
+        scene._newton_options({"tr_shrink": 1.5})
