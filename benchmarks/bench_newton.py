@@ -17,6 +17,12 @@ Run (2 ranks, as the demo)::
 ``--nx 40 --ny 4`` for a quick look; ``--variants default,geodesic`` to choose; ``--models blended``.
 Writes ``results.json`` and ``table.md`` in ``--out``.
 
+Globalisation levers (``benchmarks/results/newton/levers.md``): ``trust`` (a trust region on the
+energy instead of the line search, ``trust_region``), ``diag`` (the shift matrix diag(|H_ii|) instead of
+the mass matrix, ``shift_metric = "diagonal"``), ``trust_diag`` (both) and ``trust_soft`` (the trust
+region with a gentler radius rule, shrink ½, grow ×4). The summary line and the table also count the
+rejected steps (line search: no step; trust region: ρ ≤ tr_eta) and the numeric factorisations.
+
 Earlier variants: ``new`` (the zone's multiplier as the first λ) is the scene's start now, so it is
 ``default`` (the name is still accepted). Two start levers the scene path does not offer were
 dropped: ``old`` (λ = 0 as the first multiplier) and ``scaled`` / ``scaled_zone`` (the opened

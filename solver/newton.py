@@ -101,14 +101,17 @@ class NewtonOptions:
     #: trust region on the energy instead of the line search (:meth:`InertiaNewton._trust_step`): the shift is
     #: raised above the inertia bound until the step's shift-matrix norm ‖δu‖_M is within a radius Δ, and Δ
     #: follows ρ = actual / predicted reduction (ρ < 0.25: Δ ← ‖δu‖_M/4; ρ > 0.75 at the boundary: Δ ← 2Δ;
-    #: rejected below ``tr_eta``, then re-solved with the same Hessian and a larger shift)
+    #: rejected below ``tr_eta``, then re-solved with the same Hessian and a larger shift). Off: on the 2D ribbon
+    #: (40 × 4, paper's model) 161 against 135 iterations, 88 × 8 146 against 126, the same certified states; the
+    #: radius settles at about the Newton step's length (benchmarks/results/newton/levers.md)
     trust_region: bool = False
     tr_radius0: float | None = None  #: first radius Δ (in the M-norm); None: the first step's own norm
     tr_eta: float = 1e-4  #: a trust-region step is accepted when ρ > tr_eta
     tr_shrink: float = 0.25  #: ρ < 0.25: Δ ← tr_shrink·‖δu‖_M
     tr_grow: float = 2.0  #: ρ > 0.75 with the step on the boundary: Δ ← tr_grow·Δ
     #: the shift matrix: "mass" (the L2 mass matrix or ``shift_form``) or "diagonal", the diagonal of the
-    #: current Hessian, |H_ii| floored at 1e-8·max |H_jj| (Marquardt's scaling, :meth:`InertiaNewton._diagonal_metric`)
+    #: current Hessian, |H_ii| floored at 1e-8·max |H_jj| (Marquardt's scaling, :meth:`InertiaNewton._diagonal_metric`).
+    #: "mass": on the 2D ribbon "diagonal" gives the same iteration counts (the shift is 0 on 130 of 135 steps)
     shift_metric: str = "mass"
     #: converged at the round-off floor: residual ≤ 1e3·atol, and over this many steps it fell < 2× with the
     #: energy unchanged to 1e-13 relative (see InertiaNewton._stagnated)
@@ -120,6 +123,10 @@ class NewtonOptions:
     verbose: bool = True
     prefix: str = "nb_"  #: PETSc options prefix (unique per problem)
     petsc_options: dict = dataclasses.field(default_factory=lambda: dict(MUMPS_LDLT))
+
+    def __post_init__(self) -> None:
+        if self.shift_metric not in ("mass", "diagonal"):
+            raise ValueError(f"NewtonOptions.shift_metric = {self.shift_metric!r}: must be 'mass' or 'diagonal'")
 
 
 @dataclasses.dataclass

@@ -286,3 +286,5 @@ def test_scene_accepts_the_new_newton_keys():
         scene._newton_options({"shift_metric": "identity"})
     with pytest.raises(scene.SceneError):
         scene._newton_options({"tr_shrink": 1.5})
+    with pytest.raises(ValueError, match="shift_metric"):
+        NewtonOptions(shift_metric="identity")
