@@ -493,6 +493,9 @@ def validate(sc: Scene) -> Scene:
                 or not sc.uniform_activation or sc.support.kind != "free":
             _fail("solver.symmetry", v.symmetry, "solves a 2D model within the D_n-symmetric states: it needs "
                   f"domain.symmetry = {v.symmetry}, a +1 defect director centred at (0, 0), a uniform s and a free sheet")
+        if v.newton.get("trust_region") or v.newton.get("geodesic") or v.newton.get("shift_metric", "mass") != "mass":
+            _fail("solver.symmetry", v.symmetry, "steps in the symmetric states with the line search: it takes neither "
+                  "solver.newton.trust_region, geodesic nor another shift_metric")
     st = sc.start
     _choice("start.kind", st.kind, STARTS)
     st.perturbation = _number("start.perturbation", st.perturbation, minimum=0.0, maximum=0.5, optional=True)

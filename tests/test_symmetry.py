@@ -136,3 +136,5 @@ def test_symmetry_key_needs_its_mesh():
     assert "domain.symmetry = 3" in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(scn.SceneError, match="solver.symmetry"):
         scn.load("ribbon", ["solver.symmetry=2"])
+    with pytest.raises(scn.SceneError, match="trust_region"):
+        scn.load("anticone", ["domain.symmetry=3", "solver.symmetry=3", "solver.newton.trust_region=true"])
