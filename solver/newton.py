@@ -468,6 +468,10 @@ class InertiaNewton:
                 applied = sign * eps
                 ok, neg, _ = self._factor(W, ksp)
                 row[key] = neg if ok else None
+                if ok:  # pivots MUMPS set aside as null would leave the counts: none may be (ICNTL(24) = 0)
+                    null = int(ksp.getPC().getFactorMatrix().getMumpsInfog(28))
+                    if null:
+                        row[f"null_pivots{'_plus' if sign < 0 else ''}"] = null
             out.append(row)
         for obj in (ksp, W) + ((Mb,) if basis is not None else ()):
             obj.destroy()

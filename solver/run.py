@@ -421,6 +421,8 @@ def symmetry_reflections(sc: Scene) -> bool:
 RIGID_MOTIONS = 6
 #: the shifts ε of the full-space inertia ladder (:meth:`InertiaNewton.inertia_ladder`)
 INDEX_SHIFTS = tuple(10.0 ** -k for k in range(2, 15))
+#: the rigid motions must lie alone in (−ε, ε) down to this ε at least (measured: to 1e-9 … 1e-13)
+LADDER_FLOOR = 1e-8
 
 
 def _symmetry_certificate(P) -> dict:
@@ -457,17 +459,24 @@ def _symmetry_certificate(P) -> dict:
         rl = [r for r in nw.inertia_ladder(INDEX_SHIFTS, a2.B) if None not in (r["below_minus_shift"], r["below_plus_shift"])
               and r["below_plus_shift"] - r["below_minus_shift"] == 1]
         a2.destroy()
-        rot = min(rl, key=lambda r: r["shift"])["below_minus_shift"] if rl else None
+        rot = min(rl, key=lambda r: r["shift"])["below_minus_shift"] if any(r["shift"] <= LADDER_FLOOR for r in rl) else None
     windows: dict[int, list] = {RIGID_MOTIONS: [], RIGID_MOTIONS + 1: []}
     for r in ladder:
         lo, hi = r["below_minus_shift"], r["below_plus_shift"]
         if lo is not None and hi is not None and hi - lo in windows:
             windows[hi - lo].append(r)
     rigid = windows[RIGID_MOTIONS]
+    # the rigid motions are null to round-off, so a sound ladder has them alone in (−ε, ε) down to
+    # ε ≤ LADDER_FLOOR; a ladder without that (measured once, under heavy load: no null direction at
+    # all) is reported and read as nothing
+    consistent = any(r["shift"] <= LADDER_FLOOR for r in rigid)
+    if not consistent:
+        windows = {k: [] for k in windows}
+        rigid = []
     negative = min(rigid, key=lambda r: r["shift"])["below_minus_shift"] if rigid else None
     counts = {r["below_minus_shift"] for r in (windows[RIGID_MOTIONS + 1] or rigid)}
     return {**basis.summary(), "class_residual": class_res, "full_residual": full_res,
-            "symmetry_defect": symmetry_defect(P.y, basis), "rigid_motions": RIGID_MOTIONS,
+            "symmetry_defect": symmetry_defect(P.y, basis), "rigid_motions": RIGID_MOTIONS, "ladder_consistent": consistent,
             "inertia_ladder": ladder, "rigid_window": [r["shift"] for r in rigid],
             "rotation_window": [r["shift"] for r in windows[RIGID_MOTIONS + 1]],
             "negative_eigenvalues": negative, "index": counts.pop() if len(counts) == 1 else None,

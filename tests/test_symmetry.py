@@ -118,7 +118,7 @@ def test_nfold_econe_index_is_the_literature_count(n):
     sym = s["symmetry_class"]
     assert sym["group"] == f"D_{n}" and sym["class_stable"] is True
     # symmetric criticality: the state is a critical point of the full energy, not only of the class
-    assert sym["full_residual"] < 1e-9 and sym["symmetry_defect"] < 1e-12
+    assert sym["full_residual"] < 1e-9 and sym["symmetry_defect"] < 1e-12 and sym["ladder_consistent"] is True
     assert s["reference"]["econe"]["n_folds"] == n
     assert sym["index"] == 2 * (n - 2), sym["inertia_ladder"]
     # the summary's certificate is the discrete Hessian's: every negative eigenvalue, the reference
