@@ -138,3 +138,20 @@ def test_symmetry_key_needs_its_mesh():
         scn.load("ribbon", ["solver.symmetry=2"])
     with pytest.raises(scn.SceneError, match="trust_region"):
         scn.load("anticone", ["domain.symmetry=3", "solver.symmetry=3", "solver.newton.trust_region=true"])
+
+
+@pytest.mark.mpi
+def test_spiral_branch_in_its_rotation_class():
+    """A spiral past its flat angle (α = 75°: an excess angle) is chiral, so its class is C_3 (rotations
+    only). Its 3-fold e-cone has the anticone's count, 2(n − 2) = 2: the folds follow from the metric's
+    angles, the same for every α with the same excess (docs/theory.md)."""
+    from nemablend.solver.run import solve
+
+    s = solve(scn.load("spiral", ANTI + ["director.alpha_deg=75", "domain.symmetry=3", "start.folds=3",
+                                         "solver.symmetry=3"])).summary
+    assert s["converged"], s["failure"]
+    sym = s["symmetry_class"]
+    assert sym["group"] == "C_3" and sym["class_stable"] is True and sym["ladder_consistent"] is True
+    assert sym["full_residual"] < 1e-9 and sym["symmetry_defect"] < 1e-12
+    assert s["reference"]["econe"]["n_folds"] == 3 and sym["index"] == 2
+    assert sym["rotation_class_negative_eigenvalues"] is None  # no mirrors: no class odd under them
