@@ -71,6 +71,21 @@ MUMPS_LDLT: dict[str, object] = {
     "mat_mumps_cntl_3": 1e-12,  # (relative) null-pivot threshold used with ICNTL(24)
 }
 
+#: PETSc options of the iterative step (``NewtonOptions.linear = "cg-gamg"``, prefix ``<prefix>cg_``):
+#: CG in the unpreconditioned residual norm (the inexact-Newton forcing term bounds ‖R + Kδu‖/‖R‖),
+#: smoothed-aggregation AMG with Chebyshev/Jacobi smoothing (PETSc's defaults for GAMG levels)
+CG_GAMG: dict[str, object] = {
+    "ksp_type": "cg",
+    "ksp_norm_type": "unpreconditioned",
+    "pc_type": "gamg",
+    "pc_gamg_type": "agg",
+    "mg_levels_ksp_type": "chebyshev",
+    "mg_levels_pc_type": "jacobi",
+}
+
+#: the linear paths of the Newton step (``NewtonOptions.linear``)
+LINEAR_PATHS = ("direct", "cg-gamg")
+
 
 class NewtonError(RuntimeError):
     """The minimisation failed; the message names the reason. ``u`` holds the last accepted iterate."""
@@ -126,6 +141,15 @@ class NewtonOptions:
     max_escapes: int = 5
     escape_size: float = 1e-2  #: first trial size of the escape step (‖δu‖∞, in the units of u)
     escape_seed: int = 20250101  #: seed of the random start of the inverse iteration (reproducible)
+    #: the step's linear path: "direct" (MUMPS LDLᵀ, its inertia decides the shift) or "cg-gamg" (CG with
+    #: GAMG and the rigid-body near-nullspace; negative curvature met by CG raises the shift). Either way the
+    #: final certificate is the direct factorisation of the unshifted Hessian (:meth:`InertiaNewton.inertia`)
+    linear: str = "direct"
+    #: cg-gamg: the relative tolerance of CG, fixed; None: the Eisenstat–Walker forcing term (choice 2,
+    #: γ = 0.9, at most ``krylov_rtol_max``, never below 0.1·atol/‖R‖)
+    krylov_rtol: float | None = None
+    krylov_rtol_max: float = 1e-2  #: cg-gamg: the first and largest Eisenstat–Walker tolerance
+    krylov_max_it: int = 2000  #: cg-gamg: CG iterations per solve (a step not converged by then is kept if it descends)
     verbose: bool = True
     prefix: str = "nb_"  #: PETSc options prefix (unique per problem)
     petsc_options: dict = dataclasses.field(default_factory=lambda: dict(MUMPS_LDLT))
@@ -207,12 +231,16 @@ class InertiaNewton:
         aux: a :class:`LinearAux` field ``z = P u + z0`` on which ``energy`` also depends: the
             Newton minimises ``E(u, P u + z0)`` (chain rule on assembled matrices).
         extra: an :class:`ExtraTerm` (a term that is not a cell integral), or None.
+        rigid_positions: for ``linear="cg-gamg"``, the reference positions of u's dof points from their mesh
+            coordinates (an (n, gdim) array to another; default: the coordinates themselves), e.g. the slab's
+            scaled mesh x₃ = ζ to the physical hζ. The rigid-body near-nullspace is ω × (X + u) at the current u.
     """
 
     def __init__(self, energy: ufl.Form | Sequence[ufl.Form], u: dolfinx.fem.Function, bcs: list | None = None,
                  shift_form: ufl.Form | None = None, options: NewtonOptions | None = None,
                  form_compiler_options: dict | None = None, aux: LinearAux | None = None,
-                 extra: ExtraTerm | None = None, subspace: PETSc.Mat | None = None) -> None:
+                 extra: ExtraTerm | None = None, subspace: PETSc.Mat | None = None,
+                 rigid_positions: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         self.u = u
         self.extra = extra
         self.bcs = bcs or []
@@ -280,6 +308,8 @@ class InertiaNewton:
             self.ksp.setOperators(self.A)
         self.ksp.setFromOptions()
         self.timings = {"assemble": 0.0, "factor_solve": 0.0, "line_search": 0.0}
+        #: the iterative step (None: the direct path); ``self.ksp`` stays the direct one (certificate, escapes)
+        self.krylov = _KrylovStep(self, rigid_positions) if self.opts.linear != "direct" else None
 
     # ------------------------------------------------------------------ eliminated auxiliary field
     def _aux_setup(self) -> None:
@@ -649,7 +679,7 @@ class InertiaNewton:
                 if alpha != applied:
                     K.axpy(alpha - applied, Mk, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
                     applied = alpha
-                ok, neg, null = self._factor(K)
+                ok, neg, null = self._factor(K) if self.krylov is None else self.krylov.solve(K, rnorm)
                 if ok and neg == o.expected_negative and null == 0:
                     break
                 alpha = o.shift0 if alpha == 0.0 else alpha * (o.shift_refine if shifts else o.shift_increase)
@@ -663,12 +693,14 @@ class InertiaNewton:
                 E, rnorm, done, reason = self._trust_step(it, E, rnorm, r0, alpha, history, label)
                 alpha = alpha * o.shift_decrease if alpha > o.shift0 else 0.0
                 continue
-            if self.B is None:
+            if self.krylov is not None:
+                pass  # the Krylov solve was the inertia test above: δu is in self.dx
+            elif self.B is None:
                 self.ksp.solve(self.b, self.dx)
             else:
                 self.ksp.solve(self.br, self.dxr)
                 self.B.mult(self.dxr, self.dx)
-            if self.ksp.getConvergedReason() <= 0:
+            if self.krylov is None and self.ksp.getConvergedReason() <= 0:
                 raise NewtonError(f"{label}: linear solve failed, KSP reason {self.ksp.getConvergedReason()}")
             self.dx.scale(-1.0)
             self.timings["factor_solve"] += time.perf_counter() - t
@@ -947,6 +979,136 @@ class InertiaNewton:
             extra += tuple(m for m in (self.Ar, self.Mr, self.br, self.dxr) if m is not None)
         for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old, self.acc, self.r_save) + extra:
             obj.destroy()
+        if self.krylov is not None:
+            self.krylov.destroy()
+
+
+class _KrylovStep:
+    """The iterative linear path of the Newton step: CG + GAMG on K = H + αM (``NewtonOptions.linear``).
+
+    The inertia test of the direct path becomes CG's curvature test: CG stops with
+    ``DIVERGED_INDEFINITE_MAT`` when a search direction p has pᵀKp ≤ 0 (``_PC`` when the preconditioner
+    is found indefinite), and the Newton then raises the shift exactly as after a factorisation with
+    negative pivots. When CG meets no negative curvature, all its iterates are descent directions
+    (every pᵢᵀKpᵢ > 0, so −R·δu = Σ aᵢ (rᵢᵀzᵢ) > 0); a step along an undetected negative direction is
+    caught by the energy line search, and the final direct certificate flags a saddle.
+
+    GAMG gets the rigid-body modes ω × y (y = X + u the current positions; translations and rotations)
+    as near-nullspace, recomputed at every Hessian: the energy is invariant under rotations of y, so
+    they are (near-)null directions of the unconstrained Hessian at any state. Scalar spaces keep
+    GAMG's default (the constant).
+
+    The tolerance: fixed (``krylov_rtol``), or the Eisenstat–Walker forcing term (choice 2)
+    η_k = γ(‖R_k‖/‖R_{k−1}‖)², safeguarded by γη²_{k−1} when that exceeds 0.1, capped at
+    ``krylov_rtol_max`` and floored at 0.1·atol/‖R_k‖ (the linear residual need not go below the
+    Newton's own target). Retries at a larger shift keep η.
+    """
+
+    def __init__(self, newton: InertiaNewton, rigid_positions: Callable[[np.ndarray], np.ndarray] | None) -> None:
+        o = newton.opts
+        if o.linear not in LINEAR_PATHS:
+            raise ValueError(f"linear must be one of {', '.join(LINEAR_PATHS)} (got {o.linear!r})")
+        if newton.B is not None or newton.aux is not None or o.geodesic or o.trust_region or o.expected_negative:
+            raise ValueError(f"linear={o.linear!r} solves the full, unreduced minimisation only: no subspace, "
+                             "eliminated field, geodesic step, trust region (they reuse the factorisation) or "
+                             "expected negative pivots (use 'direct')")
+        self.nw = newton
+        self.rigid_positions = rigid_positions
+        self.ksp = PETSc.KSP().create(newton.comm)
+        prefix = f"{o.prefix}cg_"
+        self.ksp.setOptionsPrefix(prefix)
+        popts = PETSc.Options()
+        for key, val in CG_GAMG.items():
+            popts[f"{prefix}{key}"] = val
+        self.ksp.setFromOptions()
+        self.eta: float | None = None
+        self.r_prev: float | None = None
+        #: one record per CG solve: residual, shift, tolerance, iterations, PETSc reason
+        self.records: list[dict] = []
+        self._modes: list[PETSc.Vec] = []
+
+    def _forcing(self, rnorm: float) -> float:
+        o = self.nw.opts
+        if o.krylov_rtol is not None:
+            return float(o.krylov_rtol)
+        if self.eta is None or self.r_prev is None:
+            eta = o.krylov_rtol_max
+        elif rnorm == self.r_prev:  # a retry at a larger shift
+            return self.eta
+        else:
+            gamma = 0.9
+            eta = gamma * (rnorm / self.r_prev) ** 2
+            if gamma * self.eta ** 2 > 0.1:
+                eta = max(eta, gamma * self.eta ** 2)
+            eta = min(eta, o.krylov_rtol_max)
+        eta = max(eta, min(o.krylov_rtol_max, 0.1 * o.atol / max(rnorm, 1e-300)))
+        self.eta, self.r_prev = eta, rnorm
+        return eta
+
+    def _near_nullspace(self, K: PETSc.Mat) -> None:
+        """The rigid-body modes at the current state on K (orthonormalised), for GAMG's aggregation."""
+        V = self.nw.u.function_space
+        bs = V.dofmap.index_map_bs
+        gdim = V.mesh.geometry.dim
+        if bs != gdim or bs not in (2, 3):
+            return
+        n = V.dofmap.index_map.size_local
+        X = V.tabulate_dof_coordinates()[:n, :gdim]
+        if self.rigid_positions is not None:
+            X = self.rigid_positions(X)
+        y = X + self.nw.u.x.array[: n * bs].reshape(n, bs)
+        if not self._modes:
+            self._modes = [self.nw.dx.duplicate() for _ in range(3 if bs == 2 else 6)]
+        fields = [np.eye(bs)[i][None, :].repeat(n, axis=0) for i in range(bs)]
+        if bs == 2:
+            fields.append(np.stack([-y[:, 1], y[:, 0]], axis=1))
+        else:
+            zero = np.zeros(n)
+            fields += [np.stack([zero, -y[:, 2], y[:, 1]], axis=1), np.stack([y[:, 2], zero, -y[:, 0]], axis=1),
+                       np.stack([-y[:, 1], y[:, 0], zero], axis=1)]
+        for vec, f in zip(self._modes, fields):  # modified Gram–Schmidt (collective dots)
+            vec.array[:] = f.ravel()
+        for i, vec in enumerate(self._modes):
+            for w in self._modes[:i]:
+                vec.axpy(-vec.dot(w), w)
+            vec.scale(1.0 / vec.norm())
+        ns = PETSc.NullSpace().create(vectors=self._modes, comm=self.nw.comm)
+        K.setNearNullSpace(ns)
+        ns.destroy()
+
+    def solve(self, K: PETSc.Mat, rnorm: float) -> tuple[bool, int, int]:
+        """Solve K δu = R into ``dx`` (the Newton negates it); (ok, negative, null) as the factorisation's
+        inertia test reads: (True, 1, 0) when CG met negative curvature, (False, -1, -1) on a failure."""
+        nw, o = self.nw, self.nw.opts
+        eta = self._forcing(rnorm)
+        R = PETSc.KSP.ConvergedReason
+        self._near_nullspace(K)
+        self.ksp.setOperators(K)
+        self.ksp.setTolerances(rtol=eta, atol=0.0, max_it=o.krylov_max_it)
+        nw.dx.set(0.0)
+        try:
+            self.ksp.solve(nw.b, nw.dx)
+            reason = self.ksp.getConvergedReason()
+        except PETSc.Error:
+            reason = R.DIVERGED_PCSETUP_FAILED
+        # the bc rows of K are the identity: dx there is R's bc entry exactly, as the direct solve gives it
+        # (CG leaves it within its tolerance, and a bc value off by that lowers E below the minimum)
+        compat.set_bc(nw.dx, nw.bcs, x0=nw.x, scale=-1.0)
+        its = self.ksp.getIterationNumber()
+        self.records.append({"residual": float(rnorm), "eta": float(eta), "iterations": int(its), "reason": int(reason)})
+        if reason in (R.DIVERGED_INDEFINITE_MAT, R.DIVERGED_INDEFINITE_PC):
+            return True, 1, 0
+        if reason > 0:
+            return True, 0, 0
+        descent = nw.b.dot(nw.dx)  # R·K⁻¹R > 0: −δu descends
+        if reason == R.DIVERGED_MAX_IT and np.isfinite(descent) and descent > 0:
+            return True, 0, 0
+        return False, -1, -1
+
+    def destroy(self) -> None:
+        self.ksp.destroy()
+        for v in self._modes:
+            v.destroy()
 
 
 def _assemble_parts(mat: PETSc.Mat, parts: Sequence, bcs: list, diagonal: float | None = None) -> None:

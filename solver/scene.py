@@ -283,6 +283,8 @@ NEWTON_KEYS = {
     "trust_region": ("bool", None), "tr_radius0": ("number", "positive-or-none"), "tr_eta": ("number", "unit"),
     "tr_shrink": ("number", "unit"), "tr_grow": ("number", "above1"),
     "shift_metric": ("choice", ("mass", "diagonal")),
+    "linear": ("choice", ("direct", "cg-gamg")), "krylov_rtol": ("number", "positive-or-none"),
+    "krylov_rtol_max": ("number", "positive"), "krylov_max_it": ("integer", None),
 }
 
 

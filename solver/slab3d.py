@@ -242,7 +242,9 @@ class SlabProblem(SlabStarts, SlabDiagnostics):
         opts = NewtonOptions(prefix=o.prefix, verbose=o.verbose, max_it=o.newton_max_it,
                              atol=o.newton_atol * float(self.h.value) * self.area,
                              **{"escape_saddles": False, **o.newton})
-        self.newton = InertiaNewton(self.energy_parts, self.u, self.bcs, options=opts)
+        # (the iterative path's rigid modes live in physical coordinates: the mesh's x₃ is ζ = x₃/h)
+        scaled = lambda X: X * np.array([1.0, 1.0, float(self.h.value)])  # noqa: E731
+        self.newton = InertiaNewton(self.energy_parts, self.u, self.bcs, options=opts, rigid_positions=scaled)
         self.lam.x.array[:] = 2.0  # the pressure of the stress-free reference at s = s0 (∂W/∂F = 2I)
         #: one record per AL outer loop of every solve (:class:`solver.problem.Problem`)
         self.history: list[dict] = []
