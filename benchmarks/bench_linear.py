@@ -41,6 +41,12 @@ COMMON = ["model=3d", "output.fields=false", "output.png=false", "solver.verbose
           "solver.newton.linear=cg-gamg"]
 
 
+#: the iterative path's budget in the full comparison: Newton iterations, CG steps per solve
+CG_NEWTON_IT, CG_MAX_IT = 8, 500
+#: CG steps of the probe at the minimiser
+PROBE_MAX_IT = 1500
+
+
 def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -78,7 +84,12 @@ def child(size: float, extra: list[str]) -> dict:
 
     nw.inertia = timed_inertia
     krylov = nw.krylov
+    max_it = nw.opts.max_it
     for path in ("cg-gamg", "direct"):
+        # the iterative Newton gets a budget of CG_NEWTON_IT iterations of at most CG_MAX_IT CG steps (see
+        # the module doc: at h = 0.01 it does not converge in any affordable time); the direct one its own
+        nw.opts.max_it = CG_NEWTON_IT if path == "cg-gamg" else max_it
+        nw.opts.krylov_max_it = CG_MAX_IT
         prob.u.x.array[:] = u0
         prob.lam.x.array[:] = lam0
         nw.krylov = krylov if path == "cg-gamg" else None
@@ -103,11 +114,60 @@ def child(size: float, extra: list[str]) -> dict:
                        al_outer=len([h for h in prob.history if h.get("label", "").startswith(path)]) or None)
         if path == "cg-gamg" and krylov is not None:
             out["krylov"] = list(krylov.records)
+            out["krylov_per_newton_step"] = [sum(r["iterations"] for r in st) for st in krylov_steps(krylov)]
+        if res is None:  # the budget ran out: where the iterative Newton got to
+            out.update(newton_iterations=len(krylov_steps(krylov)) if path == "cg-gamg" else None,
+                       residual=nw.residual_norm(), energy=prob.energies()["total"])
         rec[path] = out
+    rec["probe"] = probe(nw, krylov)
     nw.inertia = inertia
     nw.krylov = krylov
     prob.destroy()
     return rec
+
+
+def krylov_steps(krylov) -> list[list[dict]]:
+    """The CG records grouped by Newton step (a retry at a larger shift has the same residual)."""
+    steps: list[list[dict]] = []
+    for r in krylov.records:
+        if steps and steps[-1][-1]["residual"] == r["residual"]:
+            steps[-1].append(r)
+        else:
+            steps.append([r])
+    return steps
+
+
+def probe(nw, krylov) -> dict:
+    """At the direct path's certified minimiser (the state a converging Newton ends at, shift 0): one
+    solve H x = r (r a seeded random vector, 0 on the bc rows) by CG + GAMG to rtol 1e-2 and 1e-6 (at most
+    PROBE_MAX_IT steps) against one direct factorisation + solve."""
+    import numpy as np
+    from petsc4py import PETSc
+
+    from nemablend import compat
+
+    nw._hessian()
+    out: dict = {}
+    t = time.perf_counter()
+    nw._factor(nw.A)
+    x = nw.dx.duplicate()
+    rng = np.random.default_rng(7)
+    nw.b.array[:] = rng.standard_normal(nw.b.getLocalSize())
+    compat.set_bc(nw.b, nw.bcs, scale=0.0)
+    nw.ksp.solve(nw.b, x)
+    out["direct_s"] = time.perf_counter() - t
+    nw.opts.krylov_max_it = PROBE_MAX_IT
+    for rtol in (1e-2, 1e-6):
+        nw.opts.krylov_rtol = rtol
+        t = time.perf_counter()
+        krylov.solve(nw.A, 1.0)
+        r = krylov.records[-1]
+        out[f"{rtol:g}"] = {"iterations": r["iterations"], "reason": r["reason"], "time": time.perf_counter() - t,
+                            "reason_name": next((k for k in dir(PETSc.KSP.ConvergedReason) if k.isupper()
+                                                 and getattr(PETSc.KSP.ConvergedReason, k) == r["reason"]), "?")}
+    nw.opts.krylov_rtol = None
+    x.destroy()
+    return out
 
 
 def fit_slope(x: list[float], y: list[float]) -> tuple[float, float]:

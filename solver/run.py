@@ -587,7 +587,9 @@ def _lift2d(sc: Scene, prob, comm) -> dict:
     area = sc.model == "3d-area"
     model2d = "2d-blended" if area else "2d-blended-free"
     # the 3D scene's al_tol is the slab's (det F = 1): the paper's 2D model keeps the 2D default
-    solver = dataclasses.replace(sc.solver, max_it=400, verbose=False, **({"al_tol": None} if area else {}))
+    # (the 2D sheet's lifted Hessian has the direct linear path only: the slab's ``linear`` stays with the slab)
+    newton2d = {k: v for k, v in sc.solver.newton.items() if k not in ("linear", "krylov_rtol", "krylov_rtol_max", "krylov_max_it")}
+    solver = dataclasses.replace(sc.solver, max_it=400, verbose=False, newton=newton2d, **({"al_tol": None} if area else {}))
     sub = dataclasses.replace(sc, model=model2d, name=f"{sc.name}-lift2d",
                               domain=dataclasses.replace(sc.domain, size=size2d, cells=None, mesh="structured"),
                               discretisation=dataclasses.replace(sc.discretisation, degree=2, quadrature=None),
