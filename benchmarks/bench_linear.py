@@ -8,7 +8,13 @@ the iterative Newton) and no output files. Each mesh is one process (``--child``
 2. the AL solve with the iterative path (``linear = cg-gamg``: CG + GAMG, Eisenstat–Walker tolerance),
    certified at the end of every inner Newton by the direct factorisation (``InertiaNewton.inertia``);
 3. the start restored and the same AL solve with the direct path (the Newton's Krylov step switched
-   off: exactly the default code path).
+   off: exactly the default code path);
+4. at the direct path's certified minimiser: one linear solve by each path (:func:`probe`).
+
+The iterative Newton runs on a budget (``CG_NEWTON_IT`` Newton iterations of at most ``CG_MAX_IT`` CG
+steps each): at h = 0.01 its CG does not converge at the minimiser (the probe), and an unbudgeted run
+took ~10 minutes for a handful of iterations on the smallest mesh. Its time per iteration is therefore
+that of capped CG solves: a lower bound on what a converging iterative step would cost.
 
 Recorded per path: Newton iterations, AL outer loops, CG iterations per Newton step (every CG solve,
 retries at a larger shift included), the Newton's own time (``solve`` wall time) and its split
@@ -186,42 +192,50 @@ def per_it(r: dict) -> float:
 
 def report() -> str:
     rows = [json.loads(line) for line in (RESULTS / "points.jsonl").read_text().splitlines() if line.strip()]
-    rows.sort(key=lambda r: r["dofs"]["u"])
+    rows.sort(key=lambda r: (len(r["extra"]), r["extra"], r["dofs"]["u"]))
     lines = ["# Direct (MUMPS LDLᵀ) against CG + GAMG in the 3D slab's Newton (`benchmarks/bench_linear.py --report`)", "",
-             "ribbon-segment 3 × 1, h = 0.01, P3, q = 4, 1 layer, lift2d start; both paths from the same start in the same "
-             "process; times are the Newton's own (AL solve) without the final certificates (one direct factorisation "
-             "per inner Newton for both paths, column 'cert s'); ratio = cg-gamg / direct.", "",
-             "| size | dofs | path | Newton its | CG its / step (mean, max) | s / it | ratio | linear s / it | cert s | total s | ratio | "
-             "peak MB | peak before 1st cert MB | energy | dE rel | certificate |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "ribbon-segment 3 × 1, h = 0.01 unless stated, P3, q = 4, 1 layer, lift2d start; both paths from the same "
+             "start in the same process. s / it = the Newton's own time (AL solve) per iteration without the "
+             "certificates (one direct factorisation per inner Newton, 'cert s'); ratio = cg-gamg / direct. "
+             f"The iterative Newton had a budget of {CG_NEWTON_IT} Newton iterations of at most {CG_MAX_IT} CG steps.", "",
+             "| mesh | dofs | path | Newton its | CG its / Newton step | s / it | ratio | linear s / it | cert s | solve s | "
+             "peak MB | energy | dE rel | end |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     fits: dict = {"direct": [], "cg-gamg": []}
+    probes = []
     for r in rows:
         d, c = r["direct"], r["cg-gamg"]
         n = r["dofs"]["u"] + r["dofs"]["multiplier"]
+        mesh = " ".join([f"size {r['size']}", *r["extra"]])
         for path, p in (("direct", d), ("cg-gamg", c)):
+            its = p.get("newton_iterations") or 0
+            steps = p.get("krylov_per_newton_step") or []
+            cgs = f"{sum(steps) / len(steps):.0f} (max {max(steps)})" if steps else "-"
+            ratio_it = per_it(p) / per_it(d)
+            dE = (p["energy"] - d["energy"]) / abs(d["energy"])
             if p.get("error"):
-                lines.append(f"| {r['size']} | {n} | {path} | failed: {p['error'][:80]} |" + " |" * 12)
-                continue
-            kr = p.get("krylov") or []
-            steps = [k["iterations"] for k in kr]
-            cgs = f"{sum(steps) / max(p['newton_iterations'], 1):.0f}, {max(steps)}" if steps else "-"
-            ratio_it = per_it(p) / per_it(d) if not d.get("error") else float("nan")
-            ratio_tot = p["wall_time"] / d["wall_time"] if not d.get("error") else float("nan")
-            dE = (p["energy"] - d["energy"]) / abs(d["energy"]) if not d.get("error") else float("nan")
-            cert = f"{p['negative']} neg / {p['null']} null ({'stable' if p['stable'] else 'NOT stable'})"
-            pre = p.get("rss_before_first_certificate_mb")
-            lines.append(f"| {r['size']} | {n} | {path} | {p['newton_iterations']} | {cgs} | {per_it(p):.3f} | {ratio_it:.2f} | "
-                         f"{p['timings']['factor_solve'] / max(p['newton_iterations'], 1):.3f} | {p['certificate_time']:.2f} | "
-                         f"{p['wall_time']:.1f} | {ratio_tot:.2f} | {p['rss_mb']:.0f} | {pre:.0f} | {p['energy']:.12e} | {dE:.1e} | {cert} |")
-            fits[path].append((n, per_it(p)))
-    lines.append("")
+                end = f"budget spent, |R| = {p['residual']:.1e} (direct: {d['residual']:.1e})"
+            else:
+                end = f"{p['negative']} neg / {p['null']} null pivots ({'stable' if p['stable'] else 'NOT stable'}), |R| = {p['residual']:.1e}"
+            lines.append(f"| {mesh} | {n} | {path} | {its} | {cgs} | {per_it(p):.3f} | {ratio_it:.2f} | "
+                         f"{p['timings']['factor_solve'] / max(its, 1):.3f} | {p['certificate_time']:.2f} | "
+                         f"{p['wall_time']:.1f} | {p['rss_mb']:.0f} | {p['energy']:.12e} | {dE:.1e} | {end} |")
+            if not r["extra"]:
+                fits[path].append((n, per_it(p)))
+        pr = r["probe"]
+        probes.append(f"| {mesh} | {n} | {pr['direct_s']:.3f} | {pr['0.01']['iterations']} ({pr['0.01']['reason_name']}), "
+                      f"{pr['0.01']['time']:.1f} s | {pr['1e-06']['iterations']} ({pr['1e-06']['reason_name']}), {pr['1e-06']['time']:.1f} s |")
+    lines += ["", f"At the direct path's certified minimiser (shift 0): one solve H x = r (r seeded random), CG + GAMG "
+              f"to rtol 1e-2 and 1e-6 (at most {PROBE_MAX_IT} steps) against one MUMPS factorisation + solve:", "",
+              "| mesh | dofs | direct s | CG its to 1e-2, time | CG its to 1e-6, time |", "|---|---|---|---|---|", *probes, ""]
     law = {}
     for path, pts in fits.items():
         if len(pts) >= 2:
             use = pts[-3:]
             p, cst = fit_slope([a for a, _ in use], [b for _, b in use])
             law[path] = (p, cst)
-            lines.append(f"{path}: time per Newton iteration ∝ dofs^{p:.2f} (fitted over {', '.join(str(a) for a, _ in use)} dofs)")
+            lines.append(f"{path}: time per Newton iteration ∝ dofs^{p:.2f} (fitted over {', '.join(str(a) for a, _ in use)} dofs; "
+                         f"c = {cst:.3g})")
     if len(law) == 2:
         (pd, cd), (pc, cc) = law["direct"], law["cg-gamg"]
         wins = [n for (n, td), (_, tc) in zip(fits["direct"], fits["cg-gamg"]) if tc < td]
@@ -229,7 +243,8 @@ def report() -> str:
             lines.append(f"measured: the iterative path is faster per iteration from {min(wins)} dofs")
         elif pd > pc:
             cross = (cc / cd) ** (1.0 / (pd - pc))
-            lines.append(f"not measured: the fits cross at ≈ {cross:.3g} dofs (extrapolated, exponents {pd:.2f} direct, {pc:.2f} cg-gamg)")
+            lines.append(f"no measured crossover; the fits cross at ≈ {cross:.3g} dofs (extrapolated, exponents {pd:.2f} "
+                         f"direct, {pc:.2f} cg-gamg; the iterative time per iteration is at its CG cap, see the text)")
         else:
             lines.append(f"no crossover: the iterative path is slower at every measured size and its exponent ({pc:.2f}) "
                          f"is not below the direct one ({pd:.2f})")

@@ -44,6 +44,13 @@ e(u₀ + B c) over c: every step solves (BᵀHB + α BᵀMB) δc = −BᵀR and 
 residual it converges is BᵀR and its inertia is that of BᵀHB. With B the basis of a symmetry class
 (``solver/symmetry.py``) this finds the states that are minima within the class but saddles on the
 full space; :meth:`InertiaNewton.inertia_ladder` then counts their unstable directions on the full space.
+
+An iterative step (``NewtonOptions.linear = "cg-gamg"``, :class:`_KrylovStep`). The step's system is
+solved by CG preconditioned with GAMG (rigid-body near-nullspace) to an inexact-Newton tolerance, and
+CG's detection of negative curvature replaces the inertia test of the shift loop. The certificate at
+convergence is still the direct factorisation of the unshifted Hessian. Measured on the 3D slab
+(``benchmarks/bench_linear.py``, docs/performance.md "An iterative path"): at h = 0.01 CG + GAMG does
+not reach even a 1e-2 relative residual in 1500 steps at the minimiser, so the direct path stays the default.
 """
 from __future__ import annotations
 
