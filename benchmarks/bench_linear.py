@@ -12,8 +12,8 @@ the iterative Newton) and no output files. Each mesh is one process (``--child``
 4. at the direct path's certified minimiser: one linear solve by each path (:func:`probe`).
 
 The iterative Newton runs on a budget (``CG_NEWTON_IT`` Newton iterations of at most ``CG_MAX_IT`` CG
-steps each): at h = 0.01 its CG does not converge at the minimiser (the probe), and an unbudgeted run
-took ~10 minutes for a handful of iterations on the smallest mesh. Its time per iteration is therefore
+steps each): at h = 0.01 its CG does not converge at the minimiser (the probe), and a run with
+2000 CG steps per solve made 2 Newton iterations in its first minute on the smallest mesh. Its time per iteration is therefore
 that of capped CG solves: a lower bound on what a converging iterative step would cost.
 
 Recorded per path: Newton iterations, AL outer loops, CG iterations per Newton step (every CG solve,
@@ -47,7 +47,7 @@ COMMON = ["model=3d", "output.fields=false", "output.png=false", "solver.verbose
           "solver.newton.linear=cg-gamg"]
 
 
-#: the iterative path's budget in the full comparison: Newton iterations, CG steps per solve
+#: the iterative path's budget in the full comparison: Newton iterations per inner (AL) Newton solve, CG steps per CG solve
 CG_NEWTON_IT, CG_MAX_IT = 8, 500
 #: CG steps of the probe at the minimiser
 PROBE_MAX_IT = 1500
@@ -197,7 +197,7 @@ def report() -> str:
              "ribbon-segment 3 × 1, h = 0.01 unless stated, P3, q = 4, 1 layer, lift2d start; both paths from the same "
              "start in the same process. s / it = the Newton's own time (AL solve) per iteration without the "
              "certificates (one direct factorisation per inner Newton, 'cert s'); ratio = cg-gamg / direct. "
-             f"The iterative Newton had a budget of {CG_NEWTON_IT} Newton iterations of at most {CG_MAX_IT} CG steps.", "",
+             f"The iterative Newton had a budget of {CG_NEWTON_IT} Newton iterations per inner (AL) solve, of at most {CG_MAX_IT} CG steps each.", "",
              "| mesh | dofs | path | Newton its | CG its / Newton step | s / it | ratio | linear s / it | cert s | solve s | "
              "peak MB | energy | dE rel | end |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
