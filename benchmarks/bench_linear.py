@@ -12,8 +12,9 @@ the iterative Newton) and no output files. Each mesh is one process (``--child``
 4. at the direct path's certified minimiser: one linear solve by each path (:func:`probe`).
 
 The iterative Newton runs on a budget (``CG_NEWTON_IT`` Newton iterations of at most ``CG_MAX_IT`` CG
-steps each): at h = 0.01 its CG does not converge at the minimiser (the probe), and a run with
-2000 CG steps per solve made 2 Newton iterations in its first minute on the smallest mesh. Its time per iteration is therefore
+steps each): at h = 0.01 its CG does not converge at the minimiser (the probe), and a run with up to
+2000 CG steps per solve on the smallest mesh was stopped after 500 s, 50 Newton iterations in, with the
+residual at 4e-5 (docs/performance.md, "An iterative path"). Its time per iteration is therefore
 that of capped CG solves: a lower bound on what a converging iterative step would cost.
 
 Recorded per path: Newton iterations, AL outer loops, CG iterations per Newton step (every CG solve,
@@ -197,7 +198,8 @@ def report() -> str:
              "ribbon-segment 3 × 1, h = 0.01 unless stated, P3, q = 4, 1 layer, lift2d start; both paths from the same "
              "start in the same process. s / it = the Newton's own time (AL solve) per iteration without the "
              "certificates (one direct factorisation per inner Newton, 'cert s'); ratio = cg-gamg / direct. "
-             f"The iterative Newton had a budget of {CG_NEWTON_IT} Newton iterations per inner (AL) solve, of at most {CG_MAX_IT} CG steps each.", "",
+             f"The iterative Newton had a budget of {CG_NEWTON_IT} Newton iterations per inner (AL) solve, of at most {CG_MAX_IT} CG steps each; "
+             "a run that spent it stopped in its first AL loop, so its energy (constraint not yet met) is not comparable.", "",
              "| mesh | dofs | path | Newton its | CG its / Newton step | s / it | ratio | linear s / it | cert s | solve s | "
              "peak MB | energy | dE rel | end |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
