@@ -13,7 +13,7 @@ Two problems, each solved by both paths from the same start:
 Tolerances: both Newtons stop at |R| ≤ atol (1e-10 for the buckling model; the slab's newton_atol·h·|S|),
 so their energies differ from the discrete minimum by O(|R|²/λ_min), far below the assembly's round-off
 (≈ 1e-15 relative per term); 1e-9 relative is the round-off bound used by the patch test, and the states
-then agree to the residual over the smallest curvature (measured 1e-13 here, asserted 1e-7).
+then agree to the residual over the smallest curvature (measured 2.8e-12 serial, 2.2e-12 on 2 ranks; asserted 1e-7).
 """
 from __future__ import annotations
 
@@ -30,8 +30,10 @@ from nemablend.solver.newton import InertiaNewton, NewtonOptions  # noqa: E402
 @pytest.mark.mpi
 def test_cg_meets_negative_curvature_shifts_and_reaches_the_direct_minimum():
     results, states = {}, {}
+    u, E, bcs = make_problem(24, perturb=1e-3)  # one space for both paths: their states compare dof by dof
+    start = u.x.array.copy()
     for lin in ("direct", "cg-gamg"):
-        u, E, bcs = make_problem(24, perturb=1e-3)
+        u.x.array[:] = start
         nw = InertiaNewton(E, u, bcs, options=NewtonOptions(prefix=f"lin_buckle_{lin[:2]}_", verbose=False, linear=lin))
         results[lin] = res = nw.solve(lin)
         states[lin] = u.x.array.copy()
@@ -48,10 +50,8 @@ def test_cg_meets_negative_curvature_shifts_and_reaches_the_direct_minimum():
     assert abs(c.energy - d.energy) < 1e-9 * abs(d.energy), (c.energy, d.energy)
     ref = spectral_minimum()
     assert abs(c.energy - ref) < 3e-5 * abs(ref)  # the P2 discretisation error at n = 24 (test_newton.py)
-    # the same state up to the model's symmetry u → −u (±u* have the same energy; which one a Newton leaving
-    # the saddle reaches depends on its first steps: on 2 ranks GAMG's parallel aggregation gave −u*)
-    a, b = states["direct"], states["cg-gamg"]
-    assert min(np.abs(a - b).max(), np.abs(a + b).max()) < 1e-7
+    # the same state (the same one of ±u*, the branch the start's sign selects)
+    assert np.abs(states["direct"] - states["cg-gamg"]).max() < 1e-7
     assert c.iterations <= 2 * d.iterations  # measured 12 and 12
 
 
