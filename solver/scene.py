@@ -495,9 +495,13 @@ def validate(sc: Scene) -> Scene:
                 or not sc.uniform_activation or sc.support.kind != "free":
             _fail("solver.symmetry", v.symmetry, "solves a 2D model within the D_n-symmetric states: it needs "
                   f"domain.symmetry = {v.symmetry}, a +1 defect director centred at (0, 0), a uniform s and a free sheet")
-        if v.newton.get("trust_region") or v.newton.get("geodesic") or v.newton.get("shift_metric", "mass") != "mass":
-            _fail("solver.symmetry", v.symmetry, "steps in the symmetric states with the line search: it takes neither "
-                  "solver.newton.trust_region, geodesic nor another shift_metric")
+        if v.newton.get("trust_region") or v.newton.get("geodesic") or v.newton.get("shift_metric", "mass") != "mass" \
+                or v.newton.get("linear", "direct") != "direct":
+            _fail("solver.symmetry", v.symmetry, "steps in the symmetric states with the line search and the direct "
+                  "factorisation: it takes neither solver.newton.trust_region, geodesic, another shift_metric nor linear")
+    if v.newton.get("linear", "direct") != "direct" and not sc.is3d and (sc.discretisation.degree or 2) == 2:
+        _fail("solver.newton.linear", v.newton["linear"], "the iterative path does not take the 2D sheet's lifted "
+              "Hessian (P2: an eliminated field): use 'direct', or the C0-IP degree 3 or 4")
     st = sc.start
     _choice("start.kind", st.kind, STARTS)
     st.perturbation = _number("start.perturbation", st.perturbation, minimum=0.0, maximum=0.5, optional=True)

@@ -94,3 +94,12 @@ def test_scene_key_selects_the_path():
     assert sc.solver.newton == {"linear": "cg-gamg"}
     with pytest.raises(scn.SceneError, match="must be one of direct, cg-gamg"):
         scn.validate(scn.load("ribbon-segment", ["model=3d", "solver.newton.linear=cg"]))
+
+
+def test_scene_refuses_the_path_where_the_newton_cannot_take_it():
+    from nemablend.solver import scene as scn
+
+    with pytest.raises(scn.SceneError, match="lifted"):
+        scn.load("ribbon-segment", ["solver.newton.linear=cg-gamg"])  # 2D P2: the lifted Hessian
+    with pytest.raises(scn.SceneError, match="solver.symmetry"):
+        scn.load("anticone", ["domain.symmetry=3", "solver.symmetry=3", "solver.newton.linear=cg-gamg"])
