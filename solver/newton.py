@@ -1064,8 +1064,8 @@ class _KrylovStep:
         if self.rigid_positions is not None:
             X = self.rigid_positions(X)
         y = X + self.nw.u.x.array[: n * bs].reshape(n, bs)
-        if not self._modes:
-            self._modes = [self.nw.dx.duplicate() for _ in range(3 if bs == 2 else 6)]
+        # new vectors at every call: PETSc (3.22, Debian 13) locks a near-nullspace's vectors read-only
+        modes = [self.nw.dx.duplicate() for _ in range(3 if bs == 2 else 6)]
         fields = [np.eye(bs)[i][None, :].repeat(n, axis=0) for i in range(bs)]
         if bs == 2:
             fields.append(np.stack([-y[:, 1], y[:, 0]], axis=1))
@@ -1073,15 +1073,18 @@ class _KrylovStep:
             zero = np.zeros(n)
             fields += [np.stack([zero, -y[:, 2], y[:, 1]], axis=1), np.stack([y[:, 2], zero, -y[:, 0]], axis=1),
                        np.stack([-y[:, 1], y[:, 0], zero], axis=1)]
-        for vec, f in zip(self._modes, fields):  # modified Gram–Schmidt (collective dots)
+        for vec, f in zip(modes, fields):  # modified Gram–Schmidt (collective dots)
             vec.array[:] = f.ravel()
-        for i, vec in enumerate(self._modes):
-            for w in self._modes[:i]:
+        for i, vec in enumerate(modes):
+            for w in modes[:i]:
                 vec.axpy(-vec.dot(w), w)
             vec.scale(1.0 / vec.norm())
-        ns = PETSc.NullSpace().create(vectors=self._modes, comm=self.nw.comm)
+        ns = PETSc.NullSpace().create(vectors=modes, comm=self.nw.comm)
         K.setNearNullSpace(ns)
         ns.destroy()
+        for vec in self._modes:  # the previous state's (the null space holds its own references)
+            vec.destroy()
+        self._modes = modes
 
     def solve(self, K: PETSc.Mat, rnorm: float) -> tuple[bool, int, int]:
         """Solve K δu = R into ``dx`` (the Newton negates it); (ok, negative, null) as the factorisation's
