@@ -556,8 +556,8 @@ class Sheet2D:
     def restrict_to_symmetry(self, n: int, reflections: bool = True) -> None:
         """Solve within the D_n- (or C_n-) invariant states from now on (``solver/symmetry.py``): the
         start is symmetrised (the group average of y), and the Newton, built at the first solve, steps
-        in the class's basis. A free sheet only (no support: the class holds the z of one orbit, its one
-        rigid motion); the mesh must be invariant. Saddle escapes are off (they act on the full space)."""
+        in the class's basis. A free sheet only (no support: the class holds its own rigid motions, the z
+        of one orbit and, for C_n, the azimuthal component of another); the mesh must be invariant. Saddle escapes are off (they act on the full space)."""
         from nemablend.solver.symmetry import dihedral_basis, symmetrise
 
         if self._newton is not None:

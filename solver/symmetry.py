@@ -19,9 +19,10 @@ the principle of symmetric criticality). That is how states that are unstable on
 n-fold e-cones — are reached: a Newton in V_G minimises within the class, where they are minima, and
 the index (negative eigenvalues) on the full space is counted afterwards.
 
-The one rigid motion inside V_G is the translation along z; ``drop_translation`` removes the z column
-of the orbit nearest the centre (that orbit's z is then held at its start value: a statically
-determinate support, no reaction force on a self-equilibrated sheet).
+The rigid motions inside V_G are the translation along z, and for C_n (no mirrors) the rotation about
+z as well; ``drop_translation`` removes the z column of the orbit nearest the centre and, for C_n, the
+azimuthal column of the innermost orbit off the axis (those values are then held at their start: a
+statically determinate support, no reaction on a self-equilibrated sheet).
 
 All ranks gather the owned node coordinates (a few MB at 10⁵ nodes); the basis is a distributed
 PETSc AIJ matrix, rows as the field's vector, each column owned by the rank owning its representative.
@@ -64,7 +65,7 @@ class SymmetricBasis:
         mats: the 3 × 3 matrices Q_g.
         columns: number of columns (the dimension of the class, after ``drop_translation``).
         nodes: number of global nodes; orbits: number of orbits.
-        held: the global node ids whose z is held (the dropped column's orbit), or empty.
+        held: the global node ids with a held value (the dropped columns' orbits), or empty.
     """
 
     B: PETSc.Mat
@@ -82,7 +83,7 @@ class SymmetricBasis:
 
     def summary(self) -> dict:
         return {"group": f"{'D' if self.reflections else 'C'}_{self.n}", "order": len(self.mats),
-                "class_dofs": self.columns, "orbits": self.orbits, "held_z_nodes": int(len(self.held))}
+                "class_dofs": self.columns, "orbits": self.orbits, "held_nodes": int(len(self.held))}
 
 
 def _gathered_nodes(V, comm) -> tuple[np.ndarray, int, int, int]:
@@ -158,9 +159,17 @@ def dihedral_basis(V, n: int, reflections: bool = True, drop_translation: bool =
         basis_of[int(p)] = vecs + ([np.array([0.0, 0.0, 1.0])] if all(c > 0 for c, _ in stab) else [])
     held = np.zeros(0, dtype=np.int64)
     drop = None
+    radius = np.hypot(X[reps, 0], X[reps, 1])
     if drop_translation:
-        drop = int(reps[np.argmin(np.hypot(X[reps, 0], X[reps, 1]))])
+        drop = int(reps[np.argmin(radius)])
         held = np.flatnonzero(rep == drop)
+        if not reflections:  # C_n holds the rigid rotation about z too: the innermost off-axis orbit keeps
+            # its radial component only (its azimuthal one held: no moment on a self-equilibrated sheet)
+            off = radius > 1e-12 * scale
+            q = int(reps[off][np.argmin(radius[off])])
+            e_r = np.array([X[q, 0], X[q, 1], 0.0]) / math.hypot(X[q, 0], X[q, 1])
+            basis_of[q] = [e_r] + [e for e in basis_of[q] if e[2] == 1.0]
+            held = np.union1d(held, np.flatnonzero(rep == q))
     # columns: in order of the representatives (global ids, so owners' ranges are contiguous)
     col_start, ncols = {}, 0
     for p in reps:

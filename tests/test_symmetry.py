@@ -155,3 +155,32 @@ def test_spiral_branch_in_its_rotation_class():
     assert sym["full_residual"] < 1e-9 and sym["symmetry_defect"] < 1e-12
     assert s["reference"]["econe"]["n_folds"] == 3 and sym["index"] == 2
     assert sym["rotation_class_negative_eigenvalues"] is None  # no mirrors: no class odd under them
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("reflections", [True, False])
+def test_the_class_rigid_motions_are_held(reflections):
+    """The class's rigid motions — the z translation, and for C_n the rotation about z (invariant under
+    rotations, odd under mirrors) — lie in the full class and not in the held basis, whose Hessian is
+    then regular (a 2-rank C_3 solve flagged the rotation as a null pivot before it was held)."""
+    from nemablend import compat
+    from nemablend.solver.symmetry import dihedral_basis
+
+    V = _space(3)
+    motions = {"translation": lambda r, t, x: np.vstack([0 * r, 0 * r, 1 + 0 * r]),
+               "rotation": lambda r, t, x: np.vstack([-x[1], x[0], 0 * r])}
+    full, held = dihedral_basis(V, 3, reflections, drop_translation=False), dihedral_basis(V, 3, reflections)
+    for name, f in motions.items():
+        w = compat.petsc_vec(_field(V, f))
+        inside = {}
+        for key, b in (("full", full), ("held", held)):
+            c, Pw = b.B.createVecRight(), w.duplicate()
+            b.B.multTranspose(w, c)
+            b.B.mult(c, Pw)
+            Pw.axpy(-1.0, w)
+            inside[key] = Pw.norm() < 1e-12 * w.norm()
+        in_class = name == "translation" or not reflections
+        assert inside == {"full": in_class, "held": False}, (name, inside)
+    assert full.columns - held.columns == (1 if reflections else 2)
+    full.destroy()
+    held.destroy()
