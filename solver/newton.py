@@ -94,6 +94,33 @@ CG_GAMG: dict[str, object] = {
 LINEAR_PATHS = ("direct", "cg-gamg")
 
 
+#: live users of each options prefix (:func:`_set_options`): a prefix's entries leave PETSc's options
+#: database when its last user is destroyed (PETSc 3.18 holds at most 512 entries, and every session
+#: draws a prefix of its own)
+_OPTION_USERS: dict[str, int] = {}
+
+
+def _set_options(prefix: str, options: dict) -> None:
+    """Put ``options`` under ``prefix`` in PETSc's options database, one more user of the prefix."""
+    popts = PETSc.Options()
+    for key, val in options.items():
+        popts[f"{prefix}{key}"] = val
+    _OPTION_USERS[prefix] = _OPTION_USERS.get(prefix, 0) + 1
+
+
+def _release_options(prefix: str, options: dict) -> None:
+    """One user of ``prefix`` less; the last one removes the entries (MUMPS reads its options at the
+    first factorisation, so they stay while any solver of that prefix may still factorise)."""
+    left = _OPTION_USERS.get(prefix, 0) - 1
+    if left > 0:
+        _OPTION_USERS[prefix] = left
+        return
+    _OPTION_USERS.pop(prefix, None)
+    popts = PETSc.Options()
+    for key in options:
+        popts.delValue(f"{prefix}{key}")
+
+
 class NewtonError(RuntimeError):
     """The minimisation failed; the message names the reason. ``u`` holds the last accepted iterate."""
 
@@ -306,9 +333,7 @@ class InertiaNewton:
 
         self.ksp = PETSc.KSP().create(self.comm)
         self.ksp.setOptionsPrefix(self.opts.prefix)
-        popts = PETSc.Options()
-        for key, val in self.opts.petsc_options.items():
-            popts[f"{self.opts.prefix}{key}"] = val
+        _set_options(self.opts.prefix, self.opts.petsc_options)
         if aux is not None:
             self._aux_setup()
         if subspace is None:  # (in a subspace the operator, BᵀHB, is set at the first factorisation)
@@ -488,10 +513,9 @@ class InertiaNewton:
         ksp = PETSc.KSP().create(self.comm)
         prefix = f"{self.opts.prefix}ladder_"
         ksp.setOptionsPrefix(prefix)
-        popts = PETSc.Options()
-        for key, val in self.opts.petsc_options.items():
-            if key not in ("mat_mumps_icntl_24", "mat_mumps_cntl_3"):
-                popts[f"{prefix}{key}"] = val
+        ladder_options = {k: v for k, v in self.opts.petsc_options.items()
+                          if k not in ("mat_mumps_icntl_24", "mat_mumps_cntl_3")}
+        _set_options(prefix, ladder_options)
         ksp.setFromOptions()
         if basis is None:
             W, Mb = self.A.duplicate(copy=True), self.M
@@ -512,8 +536,7 @@ class InertiaNewton:
             out.append(row)
         for obj in (ksp, W) + ((Mb,) if basis is not None else ()):
             obj.destroy()
-        for key in self.opts.petsc_options:
-            popts.delValue(f"{prefix}{key}")
+        _release_options(prefix, ladder_options)
         return out
 
     def negative_curvature_direction(self, iterations: int = 40) -> tuple[PETSc.Vec, float]:
@@ -986,6 +1009,7 @@ class InertiaNewton:
             extra += tuple(m for m in (self.Ar, self.Mr, self.br, self.dxr) if m is not None)
         for obj in (self.ksp, self.A, self.M, self.b, self.dx, self.x_old, self.acc, self.r_save) + extra:
             obj.destroy()
+        _release_options(self.opts.prefix, self.opts.petsc_options)
         if self.krylov is not None:
             self.krylov.destroy()
 
@@ -1022,11 +1046,9 @@ class _KrylovStep:
         self.nw = newton
         self.rigid_positions = rigid_positions
         self.ksp = PETSc.KSP().create(newton.comm)
-        prefix = f"{o.prefix}cg_"
+        self.prefix = prefix = f"{o.prefix}cg_"
         self.ksp.setOptionsPrefix(prefix)
-        popts = PETSc.Options()
-        for key, val in CG_GAMG.items():
-            popts[f"{prefix}{key}"] = val
+        _set_options(prefix, CG_GAMG)
         self.ksp.setFromOptions()
         self.eta: float | None = None
         self.r_prev: float | None = None
@@ -1117,6 +1139,7 @@ class _KrylovStep:
 
     def destroy(self) -> None:
         self.ksp.destroy()
+        _release_options(self.prefix, CG_GAMG)
         for v in self._modes:
             v.destroy()
 

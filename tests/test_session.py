@@ -184,3 +184,20 @@ def test_two_live_sessions_of_one_kind_have_their_own_petsc_options():
     assert _close(out[0]["energy"]["total"], out[1]["energy"]["total"])
     assert _close(out[2]["energy"]["total"], out[3]["energy"]["total"])
     assert out[2]["h"] == out[3]["h"] == 0.007
+
+
+def test_closed_sessions_leave_no_petsc_options():
+    """Each session draws an options prefix of its own; its solver's entries leave PETSc's options
+    database when the session is closed. PETSc 3.18 (Debian 12) holds at most 512 entries: before,
+    a test run filled it after ~80 sessions and every later solver failed (error 55)."""
+    from petsc4py import PETSc
+
+    from nemablend.solver import run
+    from nemablend.solver import scene as scn
+
+    sc = scn.load("ribbon-segment", ["domain.cells=[4,2]", "h=0.1", "solver.verbose=false", "output.fields=false",
+                                     "output.png=false"])
+    before = set(PETSc.Options().getAll())
+    for _ in range(3):
+        run.solve(sc)
+    assert set(PETSc.Options().getAll()) == before
