@@ -425,6 +425,17 @@ INDEX_SHIFTS = tuple(10.0 ** -k for k in range(2, 15))
 LADDER_FLOOR = 1e-8
 
 
+def _window(ladder: list[dict], nulls: int) -> list[dict]:
+    """The rows of an inertia ladder where exactly ``nulls`` eigenvalues lie in (−ε, ε)."""
+    return [r for r in ladder if None not in (r["below_minus_shift"], r["below_plus_shift"])
+            and r["below_plus_shift"] - r["below_minus_shift"] == nulls]
+
+
+def _reaches_floor(rows: list[dict]) -> bool:
+    """Whether a window reaches down to ε ≤ ``LADDER_FLOOR`` (as one of exact null directions must)."""
+    return any(r["shift"] <= LADDER_FLOOR for r in rows)
+
+
 def _symmetry_certificate(P) -> dict:
     """The full-space record of a state solved in a symmetry class: its full residual, how symmetric it
     is, the inertia ladder of H ± εM (:meth:`InertiaNewton.inertia_ladder`) and two counts read from it.
@@ -456,29 +467,22 @@ def _symmetry_certificate(P) -> dict:
     rot = None
     if basis.reflections:
         a2 = dihedral_basis(P.V, basis.n, mirror_sign=-1)
-        rl = [r for r in nw.inertia_ladder(INDEX_SHIFTS, a2.B) if None not in (r["below_minus_shift"], r["below_plus_shift"])
-              and r["below_plus_shift"] - r["below_minus_shift"] == 1]
+        rl = _window(nw.inertia_ladder(INDEX_SHIFTS, a2.B), 1)  # the rigid rotation alone
         a2.destroy()
-        rot = min(rl, key=lambda r: r["shift"])["below_minus_shift"] if any(r["shift"] <= LADDER_FLOOR for r in rl) else None
-    windows: dict[int, list] = {RIGID_MOTIONS: [], RIGID_MOTIONS + 1: []}
-    for r in ladder:
-        lo, hi = r["below_minus_shift"], r["below_plus_shift"]
-        if lo is not None and hi is not None and hi - lo in windows:
-            windows[hi - lo].append(r)
-    rigid = windows[RIGID_MOTIONS]
+        rot = min(rl, key=lambda r: r["shift"])["below_minus_shift"] if _reaches_floor(rl) else None
+    rigid, rotation = _window(ladder, RIGID_MOTIONS), _window(ladder, RIGID_MOTIONS + 1)
     # the rigid motions are null to round-off, so a sound ladder has them alone in (−ε, ε) down to
     # ε ≤ LADDER_FLOOR; a ladder without that (measured once, under heavy load: no null direction at
     # all) is reported and read as nothing
-    consistent = any(r["shift"] <= LADDER_FLOOR for r in rigid)
+    consistent = _reaches_floor(rigid)
     if not consistent:
-        windows = {k: [] for k in windows}
-        rigid = []
+        rigid, rotation = [], []
     negative = min(rigid, key=lambda r: r["shift"])["below_minus_shift"] if rigid else None
-    counts = {r["below_minus_shift"] for r in (windows[RIGID_MOTIONS + 1] or rigid)}
+    counts = {r["below_minus_shift"] for r in (rotation or rigid)}
     return {**basis.summary(), "class_residual": class_res, "full_residual": full_res,
             "symmetry_defect": symmetry_defect(P.y, basis), "rigid_motions": RIGID_MOTIONS, "ladder_consistent": consistent,
             "inertia_ladder": ladder, "rigid_window": [r["shift"] for r in rigid],
-            "rotation_window": [r["shift"] for r in windows[RIGID_MOTIONS + 1]],
+            "rotation_window": [r["shift"] for r in rotation],
             "negative_eigenvalues": negative, "index": counts.pop() if len(counts) == 1 else None,
             "rotation_class_negative_eigenvalues": rot}
 
@@ -1167,7 +1171,7 @@ def _report_2d(sess: "Session", sc: Scene, rec: dict, timer: Timer, outdir: Path
     files: dict = {}
     with timer("output"):
         sym = None
-        if getattr(P, "symmetry", None) is not None and rec["failure"] is None:
+        if P.symmetry is not None and rec["failure"] is None:
             # a state of the class: its class certificate from the solve, its index on the full space here
             last = rec["steps"][-1]
             sym = {"class_negative_eigenvalues": last["negative_eigenvalues"], "class_stable": last["stable"],

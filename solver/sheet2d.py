@@ -349,6 +349,7 @@ class Sheet2D:
         self.timings = {"setup": time.perf_counter() - t0}
         # the h the multiplier belongs to (see set_h): None is the h Constant's current value
         self._lam_h: float | None = None
+        self.symmetry = None  #: the symmetry class solved in (:meth:`restrict_to_symmetry`), or None
         self._solved_h: float | None = None  # the h of the last converged solve
         self._forms()
 
@@ -432,9 +433,8 @@ class Sheet2D:
             if self.constrained and self.opts.al_penalty == "cell-mean":
                 self._cell_mean = CellMeanPenalty(self)
                 extra = self._cell_mean.term()
-            sym = getattr(self, "symmetry", None)
             self._newton = InertiaNewton(self.E_total, self.y, self.bcs, options=self._newton_opts, aux=aux,
-                                         extra=extra, subspace=sym.B if sym is not None else None)
+                                         extra=extra, subspace=self.symmetry.B if self.symmetry is not None else None)
             self.timings["compile"] = time.perf_counter() - t0
         return self._newton
 
@@ -727,7 +727,7 @@ class Sheet2D:
     def destroy(self) -> None:
         if self._newton is not None:
             self._newton.destroy()
-        if getattr(self, "symmetry", None) is not None:
+        if self.symmetry is not None:
             self.symmetry.destroy()
         for obj in getattr(self, "_lift_objs", []):
             obj.destroy()
